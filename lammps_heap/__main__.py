@@ -1,0 +1,5 @@
+import sys
+
+from lammps_heap.cli import main
+
+sys.exit(main())

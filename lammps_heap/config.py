@@ -1,0 +1,462 @@
+"""The configuration of one heap-flow simulation: TOML in, frozen dataclasses out.
+
+Units: lengths in d (the mean grain diameter), masses in m, times in sqrt(d/g), angles in
+degrees, stiffness in mg/d. Defaults are the values of Camenen & Richard (Sec. 2) where
+the paper gives one; every other default is documented in the README.
+
+Loading goes: TOML -> dict -> ``--set`` overrides -> unknown-key check -> derived
+defaults (sidewall gap, lattice spacing, grain count from a pile height) -> typed
+dataclasses, each validated when built. Any broken rule raises :class:`ConfigError`
+naming the key, the value and the rule.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+import types
+import typing
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from lammps_heap import contact
+from lammps_heap.errors import ConfigError
+
+# Solid (disc) fraction assumed to turn a pile height into a grain count: the mid-plane
+# disc fraction measured in settled reference piles, 0.84-0.87 (shared/notes/physics.md).
+SETTLED_DISC_FRACTION = 0.85
+DEFAULT_GRAIN_COUNT = 1000
+# The paper's "width 1.1d" read as 1.1 times the largest diameter (README, "Sidewall gap").
+GAP_OVER_D_MAX = 1.1
+LATTICE_OVER_D_MAX = 1.05
+
+
+def _require(ok: bool, key: str, value: object, rule: str) -> None:
+    if not ok:
+        raise ConfigError(key, value, rule)
+
+
+@dataclass(frozen=True)
+class Material:
+    """Contact law and friction (Camenen & Richard, Sec. 2).
+
+    k_n: normal spring constant, mg/d (paper: 5.6e6).
+    kt_over_kn: k_t / k_n (paper: 2/7, Schafer, Dippel & Wolf 1996).
+    restitution: normal restitution e, sets the normal damping per pair (paper: 0.88).
+    mu_g: grain-grain (and grain-bed) Coulomb friction (paper: 0.3).
+    mu_w: grain-sidewall Coulomb friction (paper: 0.3, 0.6, 1; default 0.6 as in Fig. 5).
+    mass_model: ``equal_mass`` (every grain has mass m, the paper's wording) or
+        ``constant_density`` (rho_s fixed; a grain of diameter d has mass m).
+    """
+
+    k_n: float = 5.6e6
+    kt_over_kn: float = 2.0 / 7.0
+    restitution: float = 0.88
+    mu_g: float = 0.3
+    mu_w: float = 0.6
+    mass_model: str = "equal_mass"
+
+    def __post_init__(self) -> None:
+        _require(self.k_n > 0, "material.k_n", self.k_n, "must be > 0")
+        _require(self.kt_over_kn > 0, "material.kt_over_kn", self.kt_over_kn, "must be > 0")
+        _require(
+            0 < self.restitution <= 1,
+            "material.restitution",
+            self.restitution,
+            "the restitution e must lie in (0, 1]",
+        )
+        _require(self.mu_g >= 0, "material.mu_g", self.mu_g, "friction must be >= 0")
+        _require(self.mu_w >= 0, "material.mu_w", self.mu_w, "friction must be >= 0")
+        _require(
+            self.mass_model in contact.MASS_MODELS,
+            "material.mass_model",
+            self.mass_model,
+            f"must be one of {', '.join(contact.MASS_MODELS)}",
+        )
+
+    @property
+    def k_t(self) -> float:
+        """Tangential spring constant k_t = (k_t/k_n) k_n, in mg/d."""
+        return self.kt_over_kn * self.k_n
+
+
+@dataclass(frozen=True)
+class Grains:
+    """The grains: how many and how big.
+
+    count: number of grains, bed included (default 1000; or give ``pile_height`` instead,
+        in d, converted with a settled disc fraction of 0.85).
+    d_min, d_max: diameters are uniform in [d_min, d_max], in d (paper: 0.8, 1.2).
+    """
+
+    count: int = DEFAULT_GRAIN_COUNT
+    d_min: float = 0.8
+    d_max: float = 1.2
+
+    def __post_init__(self) -> None:
+        _require(self.d_min > 0, "grains.d_min", self.d_min, "diameters need 0 < d_min <= d_max")
+        _require(
+            self.d_min <= self.d_max,
+            "grains.d_max",
+            self.d_max,
+            f"diameters need 0 < d_min <= d_max (d_min = {self.d_min})",
+        )
+        _require(self.count > 0, "grains.count", self.count, "must be > 0")
+
+    @property
+    def mean_disc_area(self) -> float:
+        """<pi D^2/4> for D uniform in [d_min, d_max], in d^2."""
+        a, b = self.d_min, self.d_max
+        return math.pi / 4 * (a * a + a * b + b * b) / 3
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """The cell: periodic along the flow x, sidewalls at z = +-gap/2.
+
+    length: periodic length along x, in d (paper: 25).
+    gap: distance between the sidewalls, in d. The paper's 1.1d cannot hold its 1.2d
+        grains; the default is 1.1 d_max (1.32d). Must exceed d_max.
+    """
+
+    length: float = 25.0
+    gap: float = GAP_OVER_D_MAX * 1.2
+
+    def __post_init__(self) -> None:
+        _require(self.length > 0, "geometry.length", self.length, "must be > 0")
+        _require(self.gap > 0, "geometry.gap", self.gap, "must be > 0")
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Preparation and run lengths (Camenen & Richard, Sec. 2; shared/notes/physics.md).
+
+    timestep: velocity-Verlet step, sqrt(d/g) (paper: 7e-5).
+    theta: tilt of gravity from the bed normal, degrees, in (0, 90).
+    seed: random seed for diameters and initial velocities (a positive integer).
+    initial_speed: rms of each velocity component given to the square array, sqrt(gd);
+        must be > 0: grains without out-of-plane velocity stay in the mid-plane and never
+        load the sidewalls.
+    lattice_spacing: spacing of the initial square array, in d (default 1.05 d_max).
+    settle_steps: steps under vertical gravity on a flat floor before gluing the bed.
+    bed_tolerance: a grain whose lowest point is within this distance of the floor after
+        settling is glued into the bed, in d.
+    transient_steps: steps after the tilt before averaging starts.
+    average_steps: steps of the averaging window.
+    sample_every: steps between samples of the profiles (ave/chunk Nevery).
+    block_steps: steps per written profile block (ave/chunk Nfreq); the averaging window is
+        a whole number of blocks, which later give the error bars.
+    thermo_every: steps between thermo lines and time-series samples.
+    restart_every: steps between restart files (0: only at the end).
+    """
+
+    timestep: float = 7e-5
+    theta: float = 34.0
+    seed: int = 20260
+    initial_speed: float = 1.0
+    lattice_spacing: float = LATTICE_OVER_D_MAX * 1.2
+    settle_steps: int = 400_000
+    bed_tolerance: float = 0.01
+    transient_steps: int = 1_500_000
+    average_steps: int = 1_500_000
+    sample_every: int = 100
+    block_steps: int = 50_000
+    thermo_every: int = 10_000
+    restart_every: int = 500_000
+
+    def __post_init__(self) -> None:
+        p = "protocol."
+        _require(self.timestep > 0, p + "timestep", self.timestep, "must be > 0")
+        _require(
+            0 < self.theta < 90, p + "theta", self.theta, "the tilt must lie in (0, 90) degrees"
+        )
+        _require(0 < self.seed < 2**31, p + "seed", self.seed, "must be an integer in [1, 2^31)")
+        _require(
+            self.initial_speed > 0,
+            p + "initial_speed",
+            self.initial_speed,
+            "must be > 0: grains with no out-of-plane velocity never touch a sidewall",
+        )
+        _require(self.bed_tolerance >= 0, p + "bed_tolerance", self.bed_tolerance, "must be >= 0")
+        for name in (
+            "settle_steps",
+            "transient_steps",
+            "average_steps",
+            "sample_every",
+            "block_steps",
+            "thermo_every",
+        ):
+            _require(getattr(self, name) > 0, p + name, getattr(self, name), "must be > 0")
+        _require(self.restart_every >= 0, p + "restart_every", self.restart_every, "must be >= 0")
+        _require(
+            self.block_steps % self.sample_every == 0,
+            p + "block_steps",
+            self.block_steps,
+            f"must be a multiple of protocol.sample_every ({self.sample_every})",
+        )
+        for name in ("settle_steps", "transient_steps", "average_steps"):
+            _require(
+                getattr(self, name) % self.block_steps == 0,
+                p + name,
+                getattr(self, name),
+                f"must be a multiple of protocol.block_steps ({self.block_steps}) so that "
+                "every profile block lies inside one stage",
+            )
+
+    @property
+    def theta_rad(self) -> float:
+        return math.radians(self.theta)
+
+
+@dataclass(frozen=True)
+class Output:
+    """What the deck writes.
+
+    bin_width: thickness of the profile bins along y, in d.
+    dump_every: steps between per-grain snapshots in the averaging window (0: none); the
+        exact disc-area solid fraction is built from them.
+    """
+
+    bin_width: float = 0.5
+    dump_every: int = 10_000
+
+    def __post_init__(self) -> None:
+        _require(self.bin_width > 0, "output.bin_width", self.bin_width, "must be > 0")
+        _require(self.dump_every >= 0, "output.dump_every", self.dump_every, "must be >= 0")
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """One parameter point: every setting of a heap-flow simulation."""
+
+    material: Material = field(default_factory=Material)
+    grains: Grains = field(default_factory=Grains)
+    geometry: Geometry = field(default_factory=Geometry)
+    protocol: Protocol = field(default_factory=Protocol)
+    output: Output = field(default_factory=Output)
+
+    def __post_init__(self) -> None:
+        g, geo, pr = self.grains, self.geometry, self.protocol
+        _require(
+            geo.gap > g.d_max,
+            "geometry.gap",
+            geo.gap,
+            f"the sidewall gap must exceed the largest diameter d_max = {g.d_max:g} "
+            "(a grain wider than the gap cannot fit; the paper's 1.1d is read as 1.1 d_max)",
+        )
+        _require(
+            geo.length >= 2 * g.d_max,
+            "geometry.length",
+            geo.length,
+            f"the periodic length must be at least 2 d_max = {2 * g.d_max:g}",
+        )
+        _require(
+            pr.lattice_spacing > g.d_max,
+            "protocol.lattice_spacing",
+            pr.lattice_spacing,
+            f"the initial square array must not overlap: spacing > d_max = {g.d_max:g}",
+        )
+        need = self.min_grains
+        _require(
+            g.count >= need,
+            "grains.count",
+            g.count,
+            f"too few grains to cover the bed: a {geo.length:g}d bed takes up to "
+            f"{need // 2} grains of d_min = {g.d_min:g}, and at least as many must lie on it "
+            f"(count >= {need})",
+        )
+        short = self.shortest_contact
+        _require(
+            short.steps_per_contact >= contact.MIN_STEPS_PER_CONTACT,
+            "protocol.timestep",
+            pr.timestep,
+            f"resolves the shortest contact ({short.name}, t_c = {short.contact_time:.3g}) in "
+            f"{short.steps_per_contact:.1f} steps; at least {contact.MIN_STEPS_PER_CONTACT:g} "
+            "are needed",
+        )
+
+    @property
+    def min_grains(self) -> int:
+        """Grains needed for one bed row of the smallest grains and one row on top of it."""
+        return 2 * math.ceil(self.geometry.length / self.grains.d_min)
+
+    @property
+    def pair_classes(self) -> tuple[contact.PairClass, ...]:
+        m, g = self.material, self.grains
+        return contact.pair_classes(
+            m.k_n, m.restitution, g.d_min, g.d_max, m.mass_model, self.protocol.timestep
+        )
+
+    @property
+    def shortest_contact(self) -> contact.PairClass:
+        return contact.shortest_contact(self.pair_classes)
+
+    @property
+    def warnings(self) -> list[str]:
+        """Settings that are allowed but deserve a look."""
+        out = []
+        short = self.shortest_contact
+        if short.steps_per_contact < contact.WARN_STEPS_PER_CONTACT:
+            out.append(
+                f"protocol.timestep = {self.protocol.timestep:g} resolves the shortest contact "
+                f"({short.name}) in {short.steps_per_contact:.1f} steps, fewer than "
+                f"{contact.WARN_STEPS_PER_CONTACT:g}: single-collision restitution scatters "
+                "with the phase at which a contact starts (the paper's own step does this)"
+            )
+        return out
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        return {f.name: asdict(getattr(self, f.name)) for f in fields(self)}
+
+
+SECTIONS: dict[str, type] = {
+    "material": Material,
+    "grains": Grains,
+    "geometry": Geometry,
+    "protocol": Protocol,
+    "output": Output,
+}
+# Keys accepted in a file but resolved away before the dataclasses are built.
+ALTERNATIVE_KEYS = {("grains", "pile_height")}
+
+
+def parse_override(text: str) -> tuple[str, str, Any]:
+    """``section.key=value`` -> (section, key, value); value is read as TOML when it can be
+    (numbers, booleans, quoted strings), else taken as a bare word."""
+    key, sep, raw = text.partition("=")
+    key = key.strip()
+    section, dot, name = key.partition(".")
+    if not sep or not dot or not section or not name:
+        raise ConfigError("--set", text, "must look like section.key=value")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return section, name, value
+
+
+def _field_types(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _coerce(key: str, value: Any, annotation: Any) -> Any:
+    """Check a raw TOML value against a field's annotation (int accepts integral floats)."""
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(key, value, "must be a number")
+        if not math.isfinite(value):
+            raise ConfigError(key, value, "must be a finite number")
+        return float(value)
+    if annotation is int:
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(key, value, "must be an integer")
+        return value
+    if annotation is str:
+        if not isinstance(value, str):
+            raise ConfigError(key, value, "must be a word")
+        return value
+    if isinstance(annotation, types.UnionType):  # pragma: no cover - no such fields yet
+        raise TypeError(annotation)
+    return value
+
+
+def _check_keys(data: dict[str, Any]) -> None:
+    for section, table in data.items():
+        if section not in SECTIONS:
+            hint = difflib.get_close_matches(section, SECTIONS, n=1)
+            rule = "unknown section" + (f" (did you mean [{hint[0]}]?)" if hint else "")
+            raise ConfigError(section, table if not isinstance(table, dict) else "...", rule)
+        if not isinstance(table, dict):
+            raise ConfigError(section, table, "must be a table of settings")
+        known = [f.name for f in fields(SECTIONS[section])]
+        known += [k for s, k in ALTERNATIVE_KEYS if s == section]
+        for key in table:
+            if key not in known:
+                hint = difflib.get_close_matches(key, known, n=1)
+                rule = "unknown setting" + (f" (did you mean {section}.{hint[0]}?)" if hint else "")
+                raise ConfigError(f"{section}.{key}", table[key], rule)
+
+
+def config_from_dict(
+    data: dict[str, Any], overrides: list[str] | tuple[str, ...] = ()
+) -> SimulationConfig:
+    """Build a validated configuration from a TOML-shaped dict and ``--set`` overrides."""
+    merged: dict[str, dict[str, Any]] = {
+        s: dict(t) if isinstance(t, dict) else t for s, t in data.items()
+    }
+    for text in overrides:
+        section, key, value = parse_override(text)
+        table = merged.setdefault(section, {})
+        if isinstance(table, dict):
+            table[key] = value
+    _check_keys(merged)
+
+    typed: dict[str, dict[str, Any]] = {}
+    for section, cls in SECTIONS.items():
+        hints = _field_types(cls)
+        typed[section] = {
+            key: _coerce(f"{section}.{key}", value, hints[key])
+            for key, value in merged.get(section, {}).items()
+            if key in hints
+        }
+
+    grains = Grains(**typed["grains"])
+    _resolve_pile_height(merged, typed, grains)
+    grains = Grains(**typed["grains"])
+    typed["geometry"].setdefault("gap", GAP_OVER_D_MAX * grains.d_max)
+    typed["protocol"].setdefault("lattice_spacing", LATTICE_OVER_D_MAX * grains.d_max)
+    return SimulationConfig(
+        material=Material(**typed["material"]),
+        grains=grains,
+        geometry=Geometry(**typed["geometry"]),
+        protocol=Protocol(**typed["protocol"]),
+        output=Output(**typed["output"]),
+    )
+
+
+def _resolve_pile_height(merged: dict, typed: dict, grains: Grains) -> None:
+    """grains.pile_height (in d) -> grains.count = H L phi / <pi D^2/4>, phi = 0.85."""
+    height = merged.get("grains", {}).get("pile_height")
+    if height is None:
+        return
+    height = _coerce("grains.pile_height", height, float)
+    if "count" in typed["grains"]:
+        raise ConfigError(
+            "grains.pile_height", height, "give grains.count or grains.pile_height, not both"
+        )
+    _require(height > 0, "grains.pile_height", height, "must be > 0")
+    length = typed["geometry"].get("length", Geometry.length)
+    typed["grains"]["count"] = max(
+        1, round(height * length * SETTLED_DISC_FRACTION / grains.mean_disc_area)
+    )
+
+
+def load_config(
+    path: str | Path | None, overrides: list[str] | tuple[str, ...] = ()
+) -> SimulationConfig:
+    """Read a TOML configuration (None: the defaults) and apply ``--set`` overrides."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ConfigError("CONFIG", str(path), "no such file") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError("CONFIG", str(path), f"is not valid TOML: {exc}") from None
+    return config_from_dict(data, overrides)
+
+
+def to_toml(config: SimulationConfig, header: dict[str, Any] | None = None) -> str:
+    """The resolved configuration as TOML (loadable again by :func:`load_config`)."""
+    import tomli_w
+
+    text = tomli_w.dumps(config.to_dict())
+    if header:
+        lines = [f"# {k}: {v}" for k, v in header.items()]
+        text = "\n".join(lines) + "\n\n" + text
+    return text

@@ -1,0 +1,40 @@
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+DATA = Path(__file__).parent / "data"
+TINY = DATA / "tiny.toml"
+
+
+@pytest.fixture
+def tiny_config_path() -> Path:
+    return TINY
+
+
+def lmp_executable() -> str:
+    """The wheel's ``lmp`` beside this Python (the console script the README uses)."""
+    here = Path(sys.executable).parent / "lmp"
+    found = str(here) if here.exists() else shutil.which("lmp")
+    if found is None:  # the wheel is a hard dependency: a missing lmp is a broken install
+        raise RuntimeError("the lammps wheel's lmp console script is not installed")
+    return found
+
+
+def run_lmp(deck: Path, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
+    """Run a deck with a stock ``lmp -in`` in ``cwd``, as a user would."""
+    env = dict(os.environ)
+    env.pop("OMP_NUM_THREADS", None)
+    return subprocess.run(
+        [lmp_executable(), "-in", str(deck)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )

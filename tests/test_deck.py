@@ -1,0 +1,163 @@
+"""Rendering: the guard on values, --set reaching the deck, stages, golden deck."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+from pathlib import Path
+
+import pytest
+
+from lammps_heap import cli
+from lammps_heap.config import load_config
+from lammps_heap.deck import (
+    STAGES,
+    environment,
+    format_value,
+    layout,
+    render_deck,
+    split_stages,
+)
+from lammps_heap.errors import DeckError
+
+GOLDEN = Path(__file__).parent / "data" / "golden_default_deck.lmp"
+
+
+@pytest.mark.parametrize(
+    "evil", ["equal_mass\nshell rm -rf /", "x $(1)", "a & b", "y # c", "${x}", "shell"]
+)
+def test_guard_refuses_strings_not_in_the_word_list(evil):
+    with pytest.raises(DeckError, match="refusing to render"):
+        format_value(evil)
+
+
+def test_guard_refuses_non_finite_and_booleans():
+    for bad in (float("nan"), float("inf"), True):
+        with pytest.raises(DeckError):
+            format_value(bad)
+    assert format_value(7e-5) == "7e-05"
+    assert format_value(3) == "3"
+    assert format_value("equal_mass") == "equal_mass"
+
+
+def test_a_string_smuggled_past_validation_never_reaches_the_deck():
+    # Forge an invalid mass model behind validation's back: rendering must still refuse.
+    c = load_config(None)
+    forged_material = dataclasses.replace(c.material)
+    object.__setattr__(forged_material, "mass_model", "equal_mass\nshell touch /tmp/pwned")
+    forged = dataclasses.replace(c)
+    object.__setattr__(forged, "material", forged_material)
+    with pytest.raises((DeckError, ValueError)):
+        render_deck(forged)
+    # And the template environment itself refuses any such string in any template.
+    template = environment().from_string("set group all {{ word }} 1.0\n")
+    with pytest.raises(DeckError, match="refusing to render"):
+        template.render(word="mass 1.0\nshell touch /tmp/pwned")
+    assert template.render(word="equal_mass") == "set group all equal_mass 1.0\n"
+
+
+def test_set_with_shell_payload_exits_2_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "deck.lmp"
+    code = cli.main(
+        ["deck", "--set", "material.mass_model=equal_mass\nshell rm -rf ~", "-o", str(out)]
+    )
+    assert code == 2
+    assert not out.exists()
+    assert "material.mass_model" in capsys.readouterr().err
+
+
+def test_overrides_reach_the_deck(tmp_path):
+    out = tmp_path / "deck.lmp"
+    assert (
+        cli.main(
+            [
+                "deck",
+                "--set",
+                "material.mu_w=1.0",
+                "--set",
+                "protocol.theta=45",
+                "--set",
+                "material.mu_g=0.5",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    text = out.read_text()
+    assert re.search(r"fix +sidewalls mobile wall/gran granular hooke .* 0\.0 1 damping", text)
+    assert re.search(r"pair_coeff +\* \* hooke .* 0\.0 0\.5 damping coeff_restitution", text)
+    assert "vector 0.707106781187 -0.707106781187 0.0" in text
+
+
+def test_both_mass_models_render_their_own_mass_command():
+    equal = render_deck(load_config(None))
+    dens = render_deck(load_config(None, ["material.mass_model=constant_density"]))
+    assert "set             group all mass 1.0" in equal and "density" not in _commands(
+        equal, "set"
+    )
+    assert "set             group all density 1.90985931" in dens
+
+
+def _commands(deck: str, name: str) -> str:
+    return "\n".join(line for line in deck.splitlines() if line.startswith(name + " "))
+
+
+def test_stages_in_order_and_every_run_inside_a_stage():
+    stages = split_stages(render_deck(load_config(None)))
+    assert tuple(stages) == STAGES
+    runs = {name: re.findall(r"^run +(\d+)", body, re.M) for name, body in stages.items()}
+    assert runs["settle"] == ["400000"]
+    assert runs["flow"] == ["1500000"]
+    assert runs["measure"] == ["1500000"]
+    assert all(not r for n, r in runs.items() if n not in ("settle", "flow", "measure"))
+
+
+def test_contact_partial_is_the_only_source_of_the_contact_model():
+    deck = render_deck(load_config(None))
+    model = "hooke 5600000 0.88 tangential linear_history 1600000 0.0"
+    # pair_coeff, the two sidewalls (one fix) and the floor all carry the same law.
+    assert deck.count(model) == 3
+    templates = Path(__file__).parents[1] / "templates"
+    sources = [p for p in templates.rglob("*.j2") if "linear_history" in p.read_text()]
+    assert [p.name for p in sources] == ["contact.lmp.j2"]
+
+
+def test_layout_fills_the_count_exactly():
+    for count in (80, 95, 1000):
+        c = load_config(None, [f"grains.count={count}"])
+        lay = layout(c)
+        assert lay.columns * lay.full_rows + lay.partial_row == count
+        assert lay.spacing >= c.protocol.lattice_spacing
+        assert lay.columns * lay.spacing == pytest.approx(c.geometry.length)
+
+
+def test_default_deck_matches_golden_file():
+    deck = render_deck(load_config(None))
+    if os.environ.get("LAMMPS_HEAP_UPDATE_GOLDEN"):
+        GOLDEN.write_text(deck)
+    assert deck == GOLDEN.read_text(), (
+        "the default deck changed; if on purpose, rerun with LAMMPS_HEAP_UPDATE_GOLDEN=1"
+    )
+
+
+def test_explain_prints_contact_table(capsys):
+    assert cli.main(["deck", "--explain"]) == 0
+    out = capsys.readouterr().out
+    assert "zeta = 0.040657" in out
+    assert re.search(r"grain 0.8d / grain 0.8d +0.5 +136.06 +9.3951e-04 +13.4", out)
+
+
+def test_planned_subcommands_say_so_and_exit_2(capsys):
+    for name in ("analyze", "sweep", "crosscheck", "plot"):
+        assert cli.main([name]) == 2
+        assert "not built yet" in capsys.readouterr().err
+
+
+def test_help_lists_every_subcommand(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    out = capsys.readouterr().out
+    for name in ("deck", "run", "analyze", "sweep", "crosscheck", "plot"):
+        assert name in out

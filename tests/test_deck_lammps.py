@@ -1,0 +1,109 @@
+"""A rendered deck runs as it is in the wheel's ``lmp``, for both mass models.
+
+Tiny system (tests/data/tiny.toml: 80 grains, 10d cell, 190k steps, seconds each).
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from lammps_heap.config import load_config
+from lammps_heap.deck import write_deck
+from lammps_heap.outputs import read_ave_time, read_dump
+
+from .conftest import TINY, run_lmp
+
+pytestmark = pytest.mark.lammps
+
+
+@pytest.fixture(scope="module", params=["equal_mass", "constant_density"])
+def tiny_run(request, tmp_path_factory):
+    config = load_config(TINY, [f"material.mass_model={request.param}"])
+    workdir = tmp_path_factory.mktemp(request.param)
+    deck = write_deck(config, workdir / "deck.lmp")
+    result = run_lmp(deck, workdir)
+    return config, workdir, result
+
+
+def test_deck_runs_to_the_end(tiny_run):
+    _, workdir, result = tiny_run
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr
+    assert "ERROR" not in result.stdout
+    assert "lammps-heap: done" in result.stdout
+    for name in (
+        "profiles.dat",
+        "series.dat",
+        "grains.dump",
+        "final.dump",
+        "final.restart",
+        "log.lammps",
+    ):
+        assert (workdir / name).stat().st_size > 0, name
+
+
+def test_no_lost_atoms_and_every_grain_between_the_walls(tiny_run):
+    config, workdir, _ = tiny_run
+    ((_, final),) = read_dump(workdir / "final.dump")
+    assert len(final) == config.grains.count
+    assert sorted(final["id"]) == list(range(1, config.grains.count + 1))
+    half_gap = config.geometry.gap / 2
+    # A grain may press into a wall by its overlap only: F/k_n is ~1e-5 d here.
+    assert (final["z"].abs() + final["radius"] <= half_gap + 1e-3).all()
+    assert (final["y"] > 0).all()
+    r = final["radius"]
+    assert r.min() >= config.grains.d_min / 2 and r.max() <= config.grains.d_max / 2
+
+
+def test_masses_follow_the_mass_model(tiny_run):
+    config, workdir, _ = tiny_run
+    ((_, final),) = read_dump(workdir / "final.dump")
+    d = 2 * final["radius"]
+    expected = 1.0 if config.material.mass_model == "equal_mass" else d**3
+    np.testing.assert_allclose(final["mass"], expected, rtol=1e-8)
+
+
+def test_frozen_bed_of_the_expected_size(tiny_run):
+    config, workdir, result = tiny_run
+    n_bed = int(re.search(r"lammps-heap: bed of (\d+) grains glued", result.stdout).group(1))
+    ((_, final),) = read_dump(workdir / "final.dump")
+    speed = final[["vx", "vy", "vz", "omegax", "omegay", "omegaz"]].abs().sum(axis=1)
+    bed = final[speed == 0.0]
+    # The bed is the row of grains that touched the floor: between L/d_max (touching
+    # large grains) and L/d_min, give or take grains offset across the gap.
+    length = config.geometry.length
+    assert len(bed) == n_bed
+    assert length / config.grains.d_max * 0.6 <= n_bed <= length / config.grains.d_min * 1.5
+    # Still where it was glued, at the floor.
+    assert (bed["y"] - bed["radius"] < config.protocol.bed_tolerance).all()
+    # And nothing mobile is frozen by accident.
+    assert (final[speed > 0]["y"] - final[speed > 0]["radius"] > -1e-3).all()
+
+
+def test_grains_touch_both_sidewalls_once_tilted(tiny_run):
+    _, workdir, _ = tiny_run
+    series = read_ave_time(workdir / "series.dat")
+    assert len(series) > 5
+    assert (series["c_n_wall_lo"] > 0).mean() > 0.5
+    assert (series["c_n_wall_hi"] > 0).mean() > 0.5
+    # The walls carry load: mean normal force on them is positive.
+    assert series["c_wall_force[3]"].mean() > 0
+
+
+def test_profile_file_has_one_block_per_block_steps(tiny_run):
+    config, workdir, _ = tiny_run
+    text = (workdir / "profiles.dat").read_text().splitlines()
+    header = text[2].lstrip("#").split()
+    assert header[:4] == ["Chunk", "Coord1", "Ncount", "density/number"]
+    for name in ("density/mass", "vx", "v_mvx", "c_virial[4]", "v_wall_fx"):
+        assert name in header
+    blocks = [line for line in text[3:] if not line.startswith(" ")]
+    pr = config.protocol
+    assert len(blocks) == pr.average_steps // pr.block_steps
+    steps = [int(b.split()[0]) for b in blocks]
+    start = pr.settle_steps + pr.transient_steps
+    assert steps == list(
+        range(start + pr.block_steps, start + pr.average_steps + 1, pr.block_steps)
+    )
