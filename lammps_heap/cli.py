@@ -1,12 +1,15 @@
 """Command line: ``python -m lammps_heap`` (also installed as ``lammps-heap``).
 
 Exit status: 0 success; 1 a run failed (LAMMPS's message is printed); 2 bad input or a
-subcommand that is not built yet.
+subcommand that is not built yet; 3 a run ended without a steady flow (``arrested`` or
+``not_steady``); 130 a run was interrupted (resumable).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -15,7 +18,6 @@ from lammps_heap import __version__
 from lammps_heap.errors import ConfigError, DeckError, LammpsHeapError, RunError
 
 PLANNED = {
-    "run": "run one parameter point from Python with progress, steady-state detection and resume",
     "analyze": "profiles and fits (h, lambda, mu(I)) of a run directory or a CSV profile table",
     "sweep": "parameter grids on every core or a Dask cluster, ending in the paper's figures",
     "crosscheck": "the contact law against an independent in-house implementation",
@@ -62,6 +64,66 @@ def cmd_deck(args: argparse.Namespace) -> int:
     return 0
 
 
+RUN_EXIT = {"done": 0, "failed": 1, "arrested": 3, "not_steady": 3, "interrupted": 130}
+MPI_WORKER = "LAMMPS_HEAP_MPI_WORKER"
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from lammps_heap import engine
+    from lammps_heap.reporters import default_reporters
+
+    if args.ranks < 1:
+        raise ConfigError("--ranks", args.ranks, "must be >= 1")
+    if args.resume is None and args.out is None:
+        raise ConfigError("--out", None, "give the run directory: run CONFIG --out DIR")
+    if args.ranks > 1 and not os.environ.get(MPI_WORKER):
+        return _run_on_ranks(args)
+    rank = int(os.environ.get("PMI_RANK", "0"))
+    if args.resume is not None:
+        run_dir = args.resume
+        reporters = default_reporters(Path(run_dir), args.quiet, rank)
+        summary = engine.resume_point(run_dir, reporters=reporters)
+    else:
+        config = _load(args)
+        run_dir = args.out
+        if rank == 0:
+            engine.prepare_run_dir(config, Path(run_dir), force=args.force)
+        reporters = default_reporters(Path(run_dir), args.quiet, rank)
+        summary = engine.HeapRun(config, Path(run_dir), reporters).execute(resume=False)
+    if rank == 0:
+        _report(summary, run_dir)
+    return RUN_EXIT.get(summary["status"], 1)
+
+
+def _report(summary: dict, run_dir: str) -> None:
+    status = summary["status"]
+    line = f"lammps-heap: {status}: {summary['message']} ({run_dir}/summary.json)"
+    print(line, file=sys.stderr if status != "done" else sys.stdout)
+    if status == "failed" and summary.get("lammps_message"):
+        print(f"lammps-heap: LAMMPS said: {summary['lammps_message']}", file=sys.stderr)
+
+
+def _run_on_ranks(args: argparse.Namespace) -> int:
+    from lammps_heap import engine
+
+    argv = ["run"]
+    if args.resume is not None:
+        argv += ["--resume", args.resume]
+    else:
+        if args.config:
+            argv.append(args.config)
+        argv += ["--out", args.out]
+        for o in args.overrides:
+            argv += ["--set", o]
+        if args.force:
+            argv.append("--force")
+    if args.quiet:
+        argv.append("--quiet")
+    command, env = engine.mpi_command(args.ranks, argv)
+    env[MPI_WORKER] = "1"
+    return subprocess.call(command, env=env)
+
+
 def _planned(name: str) -> Callable[[argparse.Namespace], int]:
     def run(args: argparse.Namespace) -> int:
         print(f"lammps-heap: '{name}' is not built yet ({PLANNED[name]})", file=sys.stderr)
@@ -85,6 +147,25 @@ def build_parser() -> argparse.ArgumentParser:
         "--explain", action="store_true", help="print the resolved settings and the contact law"
     )
     deck.set_defaults(func=cmd_deck)
+
+    run = sub.add_parser(
+        "run",
+        help="run one parameter point: progress, steady-state detection, resume",
+        description="Run one point into a run directory (deck, config, log, profiles, "
+        "series, restarts, summary.json). Exit 0 done, 1 failed, 3 arrested or not "
+        "steady, 130 interrupted (resumable with --resume).",
+    )
+    _add_config_args(run)
+    run.add_argument("--out", metavar="DIR", help="run directory")
+    run.add_argument(
+        "--resume", metavar="DIR", help="continue the run in DIR from its newest checkpoint"
+    )
+    run.add_argument("--force", action="store_true", help="overwrite a finished run in DIR")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--ranks", type=int, default=1, help="MPI ranks (mpiexec from the mpich wheel)"
+    )
+    run.set_defaults(func=cmd_run)
 
     for name, text in PLANNED.items():
         planned = sub.add_parser(name, help=f"{text} (not built yet)")

@@ -191,6 +191,19 @@ class Protocol:
             _require(getattr(self, name) > 0, p + name, getattr(self, name), "must be > 0")
         _require(self.restart_every >= 0, p + "restart_every", self.restart_every, "must be >= 0")
         _require(
+            self.block_steps % self.thermo_every == 0,
+            p + "block_steps",
+            self.block_steps,
+            f"must be a multiple of protocol.thermo_every ({self.thermo_every}): the engine "
+            "watches the run every thermo_every steps and stops only at block boundaries",
+        )
+        _require(
+            self.restart_every % self.block_steps == 0,
+            p + "restart_every",
+            self.restart_every,
+            f"must be a multiple of protocol.block_steps ({self.block_steps}) (or 0)",
+        )
+        _require(
             self.block_steps % self.sample_every == 0,
             p + "block_steps",
             self.block_steps,
@@ -215,16 +228,63 @@ class Output:
     """What the deck writes.
 
     bin_width: thickness of the profile bins along y, in d.
-    dump_every: steps between per-grain snapshots in the averaging window (0: none); the
-        exact disc-area solid fraction is built from them.
+    dump_every: steps between per-grain snapshots from the tilt on (0: none); the exact
+        disc-area solid fraction and coarse graining are built from them.
     """
 
     bin_width: float = 0.5
-    dump_every: int = 10_000
+    dump_every: int = 50_000
 
     def __post_init__(self) -> None:
         _require(self.bin_width > 0, "output.bin_width", self.bin_width, "must be > 0")
         _require(self.dump_every >= 0, "output.dump_every", self.dump_every, "must be >= 0")
+
+
+STEADY_MODES = ("detect", "fixed")
+
+
+@dataclass(frozen=True)
+class Steady:
+    """How ``lammps-heap run`` decides that the flow is steady (a deck run by ``lmp -in``
+    always uses the fixed protocol: transient_steps, then average_steps).
+
+    mode: ``detect`` (equilibration detection on the monitored series, see
+        lammps_heap.steady) or ``fixed`` (average after exactly transient_steps).
+    max_transient_steps: in ``detect`` mode, give up with status ``not_steady`` when the
+        flow is not stationary this many steps after the tilt.
+    min_effective_samples: uncorrelated samples each monitored series needs after its
+        detected start.
+    arrested_speed: a stationary flow whose rms grain speed is below this, in sqrt(gd), has
+        stopped: status ``arrested``.
+    """
+
+    mode: str = "detect"
+    max_transient_steps: int = 6_000_000
+    min_effective_samples: float = 10.0
+    arrested_speed: float = 1e-3
+
+    def __post_init__(self) -> None:
+        _require(
+            self.mode in STEADY_MODES,
+            "steady.mode",
+            self.mode,
+            f"must be one of {', '.join(STEADY_MODES)}",
+        )
+        _require(
+            self.max_transient_steps > 0,
+            "steady.max_transient_steps",
+            self.max_transient_steps,
+            "must be > 0",
+        )
+        _require(
+            self.min_effective_samples >= 2,
+            "steady.min_effective_samples",
+            self.min_effective_samples,
+            "must be >= 2",
+        )
+        _require(
+            self.arrested_speed >= 0, "steady.arrested_speed", self.arrested_speed, "must be >= 0"
+        )
 
 
 @dataclass(frozen=True)
@@ -236,9 +296,18 @@ class SimulationConfig:
     geometry: Geometry = field(default_factory=Geometry)
     protocol: Protocol = field(default_factory=Protocol)
     output: Output = field(default_factory=Output)
+    steady: Steady = field(default_factory=Steady)
 
     def __post_init__(self) -> None:
-        g, geo, pr = self.grains, self.geometry, self.protocol
+        g, geo, pr, st = self.grains, self.geometry, self.protocol, self.steady
+        _require(
+            st.max_transient_steps >= pr.transient_steps
+            and st.max_transient_steps % pr.block_steps == 0,
+            "steady.max_transient_steps",
+            st.max_transient_steps,
+            f"must be >= protocol.transient_steps ({pr.transient_steps}) and a multiple of "
+            f"protocol.block_steps ({pr.block_steps})",
+        )
         _require(
             geo.gap > g.d_max,
             "geometry.gap",
@@ -317,6 +386,7 @@ SECTIONS: dict[str, type] = {
     "geometry": Geometry,
     "protocol": Protocol,
     "output": Output,
+    "steady": Steady,
 }
 # Keys accepted in a file but resolved away before the dataclasses are built.
 ALTERNATIVE_KEYS = {("grains", "pile_height")}
@@ -415,6 +485,7 @@ def config_from_dict(
         geometry=Geometry(**typed["geometry"]),
         protocol=Protocol(**typed["protocol"]),
         output=Output(**typed["output"]),
+        steady=Steady(**typed["steady"]),
     )
 
 

@@ -1,0 +1,581 @@
+"""Run one parameter point through the ``lammps`` Python module, stage by stage.
+
+The engine runs the very deck that ``lammps-heap deck`` writes (deck.lmp in the run
+directory): it feeds each stage's commands to LAMMPS and runs each ``run N`` in chunks of
+``thermo_every`` steps, so that between chunks Python can report progress, sample the
+monitored series, decide whether the flow is steady, checkpoint, and stop cleanly on
+Ctrl-C or SIGTERM. The few commands it adds (chunked runs, checkpoints, the stop vote) are
+in templates/engine.lmp.j2.
+
+Resuming reads the newest checkpoint, replays the definitions of the stages already run
+(fixes, computes, variables, pair and neighbour settings; not the commands that change
+the state: create_atoms, set, velocity, group, run), and goes on from there.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import lammps_heap
+from lammps_heap import rundir
+from lammps_heap.config import SimulationConfig, load_config, to_toml
+from lammps_heap.deck import environment, render_deck, split_stages
+from lammps_heap.errors import ConfigError, RunError
+from lammps_heap.reporters import Reporter, default_reporters
+from lammps_heap.steady import MONITORED, SteadyState, detect_steady
+
+# Commands that define rather than change the state: replayed after read_restart.
+REPLAY_COMMANDS = frozenset(
+    {
+        "pair_style", "pair_coeff", "neighbor", "neigh_modify", "comm_modify", "fix",
+        "unfix", "compute", "uncompute", "variable", "thermo_style", "thermo_modify",
+        "thermo", "timestep", "dump", "dump_modify", "undump", "restart", "fix_modify",
+        "compute_modify",
+    }
+)  # fmt: skip
+MONITOR_COLUMNS = ("step", "time", *MONITORED, "n_wall_lo", "n_wall_hi")
+CHECKPOINTS_KEPT = 2
+
+
+@dataclass
+class Progress:
+    """Where a run is; saved in state.json with every checkpoint."""
+
+    stage: str = "build"
+    stage_done: bool = False
+    stage_start: int = 0
+    step: int = 0
+    tilt_step: int | None = None
+    window_start: int | None = None
+    steady: dict[str, Any] | None = None
+    outcome: str | None = None  # arrested / not_steady, decided in the flow stage
+    bed: dict[str, int] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+def deck_commands(text: str) -> list[str]:
+    """The command lines of a stage (comments and blank lines dropped)."""
+    return [line.strip() for line in text.splitlines() if line.strip() and line.strip()[0] != "#"]
+
+
+def _first_word(command: str) -> str:
+    return command.split(None, 1)[0]
+
+
+def _run_length(command: str) -> int | None:
+    words = command.split()
+    return int(float(words[1])) if words[0] == "run" else None
+
+
+class StopRequest:
+    """Ctrl-C / SIGTERM set a flag; the engine stops at the next safe chunk boundary."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.signal_name: str | None = None
+
+    def __call__(self, signum: int, frame: object) -> None:
+        self.requested = True
+        self.signal_name = signal.Signals(signum).name
+
+    @contextmanager
+    def installed(self) -> Iterator[StopRequest]:
+        if threading.current_thread() is not threading.main_thread():
+            yield self  # signals reach the main thread only; nothing to install here
+            return
+        previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            for s in previous:
+                signal.signal(s, self)
+            yield self
+        finally:
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+
+
+class HeapRun:
+    """One parameter point in one run directory."""
+
+    def __init__(
+        self,
+        config: SimulationConfig,
+        run_dir: Path,
+        reporters: list[Reporter] | None = None,
+    ) -> None:
+        self.config = config
+        self.run_dir = Path(run_dir).resolve()
+        self.reporters = reporters if reporters is not None else []
+        self.templates = environment().get_template("engine.lmp.j2").module
+        self.stop = StopRequest()
+        self.lmp: Any = None
+        self.rank = 0
+        self.monitor: list[dict[str, float]] = []
+        self.progress = Progress()
+        self.timings: dict[str, dict[str, float]] = {}
+
+    # ----------------------------------------------------------------- LAMMPS plumbing
+    def _open_lammps(self, append_log: bool) -> None:
+        from lammps import lammps
+
+        self.lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+        self.rank = int(self.lmp.extract_setting("world_rank"))
+        self._command(self.templates.open_log(append_log))
+
+    def _command(self, text: str) -> None:
+        self.lmp.commands_string(str(text))
+
+    def _extract_scalar(self, compute_id: str) -> float:
+        return float(self.lmp.extract_compute(compute_id, 0, 0))
+
+    def _variable(self, name: str) -> float:
+        return float(self.lmp.extract_variable(name))
+
+    def _sample_monitor(self, step: int) -> None:
+        row = {
+            "step": step,
+            "time": step * self.config.protocol.timestep,
+            "ke_mobile": self._extract_scalar("ke_mobile"),
+            "flow_rate": self._variable("flow_rate"),
+            "vx_creep": self._variable("vx_creep"),
+            "n_wall_lo": self._extract_scalar("n_wall_lo"),
+            "n_wall_hi": self._extract_scalar("n_wall_hi"),
+        }
+        self.monitor.append(row)
+
+    def _all_ranks_stop(self) -> bool:
+        """The stop vote: True on every rank when any rank was asked to stop."""
+        self._command(self.templates.vote(1 if self.stop.requested else 0))
+        vote = self._extract_scalar("lammps_heap_vote")
+        return vote > 0.5
+
+    # ----------------------------------------------------------------- files (rank 0)
+    def _write(self, name: str, text: str) -> None:
+        if self.rank == 0:
+            rundir.atomic_write_text(self.run_dir / name, text)
+
+    def _write_monitor(self) -> None:
+        lines = [",".join(MONITOR_COLUMNS)]
+        lines += [",".join(repr(row[c]) for c in MONITOR_COLUMNS) for row in self.monitor]
+        self._write(rundir.MONITOR, "\n".join(lines) + "\n")
+
+    def _checkpoint(self) -> None:
+        step = self.progress.step
+        self._command(self.templates.checkpoint(step))
+        self._write_monitor()
+        if self.rank == 0:
+            rundir.atomic_write_json(
+                self.run_dir / rundir.STATE, {"checkpoint": step, **self.progress.to_dict()}
+            )
+            for _, old in list(rundir.iter_checkpoints(self.run_dir))[CHECKPOINTS_KEPT:]:
+                old.unlink(missing_ok=True)
+
+    def _log(self, text: str) -> None:
+        for reporter in self.reporters:
+            reporter.message(text)
+
+    # ----------------------------------------------------------------- the protocol
+    def execute(self, resume: bool = False) -> dict[str, Any]:
+        """Run (or resume) the point; returns the summary written to summary.json."""
+        started = time.monotonic()
+        status, message, lammps_message = "running", "", ""
+        deck = (self.run_dir / rundir.DECK).read_text()
+        stages = split_stages(deck)
+        cwd = os.getcwd()
+        os.chdir(self.run_dir)
+        try:
+            with self.stop.installed():
+                status, message = self._execute(stages, resume)
+        except RunError as exc:
+            status, message, lammps_message = "failed", str(exc), exc.lammps_message
+        except Exception as exc:  # LAMMPS raises a bare Exception carrying its ERROR line
+            status, lammps_message = "failed", _lammps_error(exc, self.run_dir)
+            message = f"LAMMPS failed in stage {self.progress.stage}: {lammps_message}"
+        finally:
+            os.chdir(cwd)
+        if status != "failed":
+            self._close_lammps()
+        if self.rank == 0 and status in rundir.FINISHED and status != "failed":
+            rundir.merge_after_resume(self.run_dir)
+        self._write_monitor()
+        summary = self._summary(status, message, lammps_message, time.monotonic() - started)
+        if self.rank == 0:
+            rundir.atomic_write_json(self.run_dir / rundir.SUMMARY, summary)
+        self._log(f"status {status}: {message}")
+        for reporter in self.reporters:
+            reporter.close()
+        return summary
+
+    def _close_lammps(self) -> None:
+        if self.lmp is not None:
+            self.lmp.close()
+            self.lmp = None
+
+    def _execute(self, stages: dict[str, str], resume: bool) -> tuple[str, str]:
+        names = list(stages)
+        state = rundir.read_json(self.run_dir / rundir.STATE) if resume else None
+        if state is None:
+            self._open_lammps(append_log=False)
+            first, inside = 0, False
+        else:
+            first = self._resume_from(state, stages)
+            inside = True
+        for index in range(first, len(names)):
+            name = names[index]
+            if name == "measure" and self.progress.outcome is not None:
+                continue  # arrested or not steady: there is no averaging window to run
+            replayed = inside and index == first
+            if not replayed:
+                self.progress.stage, self.progress.stage_done = name, False
+                self.progress.stage_start = self.progress.step
+            if self._run_stage(name, stages[name], replayed) == "interrupted":
+                return "interrupted", (
+                    f"stopped by {self.stop.signal_name} at step {self.progress.step} "
+                    f"(stage {name}); resume with: lammps-heap run --resume {self.run_dir}"
+                )
+            self.progress.stage_done = True
+            if name == "build":
+                self._command(self.templates.vote_setup())
+            elif name == "glue":
+                self.progress.bed = {
+                    "grains": int(self._variable("n_bed")),
+                    "mobile": int(self._variable("n_mobile")),
+                }
+        reason = (self.progress.steady or {}).get("reason", "")
+        if self.progress.outcome == "arrested":
+            return "arrested", reason
+        if self.progress.outcome == "not_steady":
+            limit = self.config.steady.max_transient_steps
+            return "not_steady", f"not stationary {limit} steps after the tilt: {reason}"
+        return "done", "finished"
+
+    def _resume_from(self, state: dict[str, Any], stages: dict[str, str]) -> int:
+        """Read the checkpoint, replay the definitions of the stages run so far; returns
+        the index of the stage to go on with (its definitions already replayed)."""
+        names = list(stages)
+        self.progress = Progress(**{k: v for k, v in state.items() if k != "checkpoint"})
+        self.monitor = _read_monitor(self.run_dir / rundir.MONITOR, self.progress.step)
+        if self.rank == 0:
+            rundir.set_aside_for_resume(self.run_dir, self.progress.step)
+        self._open_lammps(append_log=True)
+        self._command(self.templates.resume(self.progress.step))
+        current = names.index(self.progress.stage)
+        for name in names[: current + 1]:
+            for command in deck_commands(stages[name]):
+                if _first_word(command) in REPLAY_COMMANDS:
+                    self.lmp.command(command)
+        self._command(self.templates.vote_setup())
+        self._log(f"resumed at step {self.progress.step} in stage {self.progress.stage}")
+        return current
+
+    def _run_stage(self, name: str, text: str, replayed: bool) -> str | None:
+        """Execute one stage; a ``run N`` line becomes a chunked run. Returns
+        ``"interrupted"`` when stopped, else None."""
+        t0, step0 = time.monotonic(), self.progress.step
+        for command in deck_commands(text):
+            length = _run_length(command)
+            if length is None:
+                if not replayed:
+                    self.lmp.command(command)
+                continue
+            if self._chunked_run(name, length) == "interrupted":
+                return "interrupted"
+        elapsed = time.monotonic() - t0
+        steps = self.progress.step - step0
+        self.timings[name] = {
+            "wall_time_s": elapsed,
+            "steps": steps,
+            "steps_per_s": steps / elapsed if elapsed > 0 and steps else 0.0,
+        }
+        if steps:
+            self._log(
+                f"stage {name}: {steps} steps in {elapsed:.1f} s "
+                f"({self.timings[name]['steps_per_s']:.0f} steps/s)"
+            )
+        if name == "tilt":
+            self.progress.tilt_step = self.progress.step
+        return None
+
+    def _stage_target(self, name: str, length: int) -> int:
+        pr, st = self.config.protocol, self.config.steady
+        if name == "flow":
+            tilt = self.progress.tilt_step or 0
+            return tilt + (st.max_transient_steps if st.mode == "detect" else pr.transient_steps)
+        if name == "measure":
+            if self.progress.window_start is None:
+                self.progress.window_start = (self.progress.tilt_step or 0) + pr.transient_steps
+            return max(self.progress.window_start + pr.average_steps, self.progress.step)
+        return self.progress.stage_start + length
+
+    def _chunked_run(self, name: str, length: int) -> str | None:
+        pr = self.config.protocol
+        target = self._stage_target(name, length)
+        after_tilt = self.progress.tilt_step is not None
+        for reporter in self.reporters:
+            reporter.stage_started(name, self.progress.step, target, pr.timestep)
+        setup = True
+        while self.progress.step < target:
+            n = min(pr.thermo_every, target - self.progress.step)
+            self._command(self.templates.run_chunk(n, setup))
+            setup = False
+            self.progress.step += n
+            step = self.progress.step
+            self._sample_monitor(step)
+            for reporter in self.reporters:
+                reporter.advanced(step, self.monitor[-1])
+            at_block = not after_tilt or step % pr.block_steps == 0
+            if not at_block:
+                continue
+            if self._all_ranks_stop():
+                self._checkpoint()
+                return "interrupted"
+            detecting = name == "flow" and self.config.steady.mode == "detect"
+            if detecting and self._flow_decided(step, target):
+                break
+            if pr.restart_every and step % pr.restart_every == 0:
+                self._checkpoint()
+        for reporter in self.reporters:
+            reporter.stage_finished(name, self.progress.step)
+        return None
+
+    def _flow_decided(self, step: int, target: int) -> bool:
+        """In the flow stage: is the flow steady (or arrested)? Sets the window start."""
+        pr, st = self.config.protocol, self.config.steady
+        tilt = self.progress.tilt_step or 0
+        if step < tilt + pr.transient_steps:
+            return False
+        # Look again once the series has grown by 5% (and at the last chunk): detection
+        # costs far more than a chunk on small systems.
+        last = getattr(self, "_last_check", None)
+        if last is not None and step < target and step - last < 0.05 * (step - tilt):
+            return False
+        self._last_check = step
+        rows = [r for r in self.monitor if r["step"] > tilt]
+        verdict = detect_steady(
+            np.array([r["step"] for r in rows]),
+            {k: np.array([r[k] for r in rows]) for k in MONITORED},
+            mobile_mass=self._variable("mobile_mass"),
+            min_start_step=tilt + pr.transient_steps,
+            min_effective_samples=st.min_effective_samples,
+            arrested_speed=st.arrested_speed,
+        )
+        self.progress.steady = verdict.to_dict()
+        if verdict.status == "not_yet":
+            if step >= target:
+                self.progress.outcome = "not_steady"
+                self._log(f"not steady at step {step}: {verdict.reason}")
+            return False
+        self._record_verdict(verdict)
+        if verdict.status == "arrested":
+            self.progress.outcome = "arrested"
+        return True
+
+    def _record_verdict(self, verdict: SteadyState) -> None:
+        pr = self.config.protocol
+        start = verdict.start_step or self.progress.step
+        self.progress.window_start = pr.block_steps * math.ceil(start / pr.block_steps)
+        self._log(f"{verdict.status} at step {self.progress.step}: {verdict.reason}")
+        if self.rank == 0:
+            rundir.atomic_write_json(self.run_dir / rundir.STEADY, verdict.to_dict())
+
+    # ----------------------------------------------------------------- summary
+    def _summary(self, status: str, message: str, lammps_message: str, wall: float) -> dict:
+        pr = self.config.protocol
+        steps_run = sum(t["steps"] for t in self.timings.values())
+        run_wall = sum(t["wall_time_s"] for t in self.timings.values())
+        window = None
+        if self.progress.window_start is not None and status == "done":
+            window = [self.progress.window_start, self.progress.window_start + pr.average_steps]
+        outputs = {
+            key: name
+            for key, name in {
+                "deck": rundir.DECK,
+                "config": rundir.CONFIG,
+                "log": "log.lammps",
+                "run_log": rundir.RUN_LOG,
+                "profiles": "profiles.dat",
+                "series": "series.dat",
+                "monitor": rundir.MONITOR,
+                "steady": rundir.STEADY,
+                "dump": "grains.dump",
+                "final_dump": "final.dump",
+                "final_restart": "final.restart",
+                "state": rundir.STATE,
+            }.items()
+            if (self.run_dir / name).exists()
+        }
+        walls = {}
+        tail = [
+            r
+            for r in self.monitor
+            if self.progress.tilt_step and r["step"] > self.progress.tilt_step
+        ]
+        if tail:
+            walls = {
+                "mean_grains_on_wall_lo": float(np.mean([r["n_wall_lo"] for r in tail])),
+                "mean_grains_on_wall_hi": float(np.mean([r["n_wall_hi"] for r in tail])),
+            }
+        return {
+            "status": status,
+            "message": message,
+            "lammps_message": lammps_message,
+            "lammps_heap_version": lammps_heap.__version__,
+            "lammps_version": _lammps_version(),
+            "seed": pr.seed,
+            "steps": {
+                "final": self.progress.step,
+                "tilt": self.progress.tilt_step,
+                "averaging_window": window,
+                "block_steps": pr.block_steps,
+                "timestep": pr.timestep,
+            },
+            "bed": self.progress.bed,
+            "walls": walls or None,
+            "steady": self.progress.steady,
+            "timings": {
+                "wall_time_s": wall,
+                "steps_per_s": steps_run / run_wall if run_wall > 0 else 0.0,
+                "stages": self.timings,
+            },
+            "outputs": outputs,
+        }
+
+
+def _read_monitor(path: Path, up_to: int) -> list[dict[str, float]]:
+    if not path.exists():
+        return []
+    lines = path.read_text().splitlines()
+    names = lines[0].split(",")
+    rows = [dict(zip(names, map(float, line.split(",")), strict=True)) for line in lines[1:]]
+    for row in rows:
+        row["step"] = int(row["step"])
+    return [r for r in rows if r["step"] <= up_to]
+
+
+def _lammps_error(exc: BaseException, run_dir: Path) -> str:
+    """LAMMPS's own words: the exception text, or the first ERROR line of log.lammps."""
+    text = str(exc).strip()
+    if "ERROR" in text:
+        return text.splitlines()[0]
+    log = run_dir / "log.lammps"
+    if log.exists():
+        for line in log.read_text(errors="replace").splitlines():
+            if line.startswith("ERROR"):
+                return line.strip()
+    return text or type(exc).__name__
+
+
+def _lammps_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("lammps")
+    except Exception:  # pragma: no cover - metadata always present for the wheel
+        return "unknown"
+
+
+# --------------------------------------------------------------------- entry points
+KNOWN_FILES = (
+    rundir.SUMMARY, rundir.STATE, rundir.CONFIG, rundir.DECK, rundir.MONITOR, rundir.STEADY,
+    rundir.RUN_LOG, "log.lammps", "profiles.dat", "series.dat", "grains.dump", "final.dump",
+    "final.restart", "restart.a.lmp", "restart.b.lmp",
+)  # fmt: skip
+
+
+def prepare_run_dir(config: SimulationConfig, run_dir: Path, force: bool) -> None:
+    """Make ``run_dir`` ready for a fresh run: refuse to overwrite a finished or
+    interrupted run unless ``force``; write the deck and the resolved configuration."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    summary = rundir.read_json(run_dir / rundir.SUMMARY)
+    state = rundir.read_json(run_dir / rundir.STATE)
+    if (summary or state) and not force:
+        status = (summary or {}).get("status", "interrupted")
+        hint = "--resume to continue it" if status in ("interrupted", "running") else "--force"
+        raise ConfigError(
+            "--out", str(run_dir), f"holds a run with status {status}; use {hint} or --force"
+        )
+    for name in KNOWN_FILES:
+        (run_dir / name).unlink(missing_ok=True)
+    for name in rundir.BLOCK_FILES:
+        (run_dir / (name + rundir.OLD_SUFFIX)).unlink(missing_ok=True)
+    for _, path in rundir.iter_checkpoints(run_dir):
+        path.unlink()
+    header = {
+        "lammps_heap": lammps_heap.__version__,
+        "lammps": _lammps_version(),
+        "seed": config.protocol.seed,
+        "python": sys.version.split()[0],
+    }
+    rundir.atomic_write_text(run_dir / rundir.CONFIG, to_toml(config, header=header))
+    rundir.atomic_write_text(run_dir / rundir.DECK, render_deck(config))
+
+
+def run_point(
+    config: SimulationConfig,
+    run_dir: str | Path,
+    *,
+    force: bool = False,
+    quiet: bool = False,
+    reporters: list[Reporter] | None = None,
+) -> dict[str, Any]:
+    """Run one point into ``run_dir`` from scratch; returns the summary."""
+    run_dir = Path(run_dir)
+    prepare_run_dir(config, run_dir, force)
+    reps = reporters if reporters is not None else default_reporters(run_dir, quiet)
+    return HeapRun(config, run_dir, reps).execute(resume=False)
+
+
+def resume_point(
+    run_dir: str | Path, *, quiet: bool = False, reporters: list[Reporter] | None = None
+) -> dict[str, Any]:
+    """Continue the run in ``run_dir`` from its newest checkpoint (start over if none)."""
+    run_dir = Path(run_dir)
+    summary = rundir.read_json(run_dir / rundir.SUMMARY) or {}
+    if summary.get("status") in rundir.FINISHED:
+        raise ConfigError(
+            "--resume", str(run_dir), f"holds a finished run (status {summary['status']})"
+        )
+    if not (run_dir / rundir.CONFIG).exists():
+        raise ConfigError("--resume", str(run_dir), "holds no run (no config.toml)")
+    config = load_config(run_dir / rundir.CONFIG)
+    state = rundir.read_json(run_dir / rundir.STATE)
+    has_checkpoint = (
+        state is not None and (run_dir / f"checkpoint.{state['checkpoint']}.restart").exists()
+    )
+    reps = reporters if reporters is not None else default_reporters(run_dir, quiet)
+    if not has_checkpoint:
+        (run_dir / rundir.STATE).unlink(missing_ok=True)
+        (run_dir / rundir.SUMMARY).unlink(missing_ok=True)
+        prepare_run_dir(config, run_dir, force=True)
+        return HeapRun(config, run_dir, reps).execute(resume=False)
+    return HeapRun(config, run_dir, reps).execute(resume=True)
+
+
+def mpi_command(ranks: int, argv: list[str]) -> tuple[list[str], dict[str, str]]:
+    """The mpiexec command line (from the mpich wheel) and environment for ``ranks``."""
+    from lammps_heap._mpi import lib_dir
+
+    mpiexec = shutil.which("mpiexec", path=str(Path(sys.executable).parent)) or shutil.which(
+        "mpiexec"
+    )
+    if mpiexec is None:
+        raise ConfigError("--ranks", ranks, "needs mpiexec (pip install 'lammps[mpi]')")
+    env = dict(os.environ)
+    libs = lib_dir()
+    if libs:
+        env["LD_LIBRARY_PATH"] = os.pathsep.join(filter(None, [libs, env.get("LD_LIBRARY_PATH")]))
+    return [mpiexec, "-n", str(ranks), sys.executable, "-m", "lammps_heap", *argv], env

@@ -1,0 +1,104 @@
+"""Observers of a run (after OpenMM's reporters): progress bars and the run log.
+
+The engine calls every reporter at the start and end of each stage, after each chunk of
+steps, and with one-line messages. Reporters only observe; they never change a run.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from lammps_heap import rundir
+
+
+class Reporter:
+    """Base reporter: every hook is optional."""
+
+    def stage_started(self, stage: str, step: int, target: int, timestep: float) -> None:
+        """A stage that runs from ``step`` to at most ``target`` begins."""
+
+    def advanced(self, step: int, monitor: dict[str, Any]) -> None:
+        """A chunk ended at ``step``; ``monitor`` holds the sampled series."""
+
+    def stage_finished(self, stage: str, step: int) -> None:
+        """The stage's run ended at ``step``."""
+
+    def message(self, text: str) -> None:
+        """A line worth keeping (stage timings, steady-state verdicts, status)."""
+
+    def close(self) -> None:
+        """The run is over."""
+
+
+class ProgressBar(Reporter):
+    """A tqdm bar per stage: simulated time, steps/s, ETA, and the flow's vital signs."""
+
+    def __init__(self, stream: Any = None) -> None:
+        self.stream = stream or sys.stderr
+        self.bar: Any = None
+        self.timestep = 0.0
+
+    def stage_started(self, stage: str, step: int, target: int, timestep: float) -> None:
+        from tqdm import tqdm
+
+        self.timestep = timestep
+        self.bar = tqdm(
+            total=target - step,
+            desc=f"{stage:>7s}",
+            unit="step",
+            unit_scale=True,
+            file=self.stream,
+            dynamic_ncols=True,
+            leave=True,
+        )
+        self._start = step
+
+    def advanced(self, step: int, monitor: dict[str, Any]) -> None:
+        if self.bar is None:
+            return
+        self.bar.update(step - self._start - self.bar.n)
+        self.bar.set_postfix_str(
+            f"t={step * self.timestep:.1f} KE={monitor['ke_mobile']:.3g} "
+            f"Q={monitor['flow_rate']:.3g} walls={monitor['n_wall_lo']:.0f}/"
+            f"{monitor['n_wall_hi']:.0f}",
+            refresh=False,
+        )
+
+    def stage_finished(self, stage: str, step: int) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+    def close(self) -> None:
+        self.stage_finished("", 0)
+
+
+class RunLog(Reporter):
+    """One timestamped line per event in RUN_DIR/run.log (appended, flushed at once)."""
+
+    def __init__(self, run_dir: Path) -> None:
+        self.path = Path(run_dir) / rundir.RUN_LOG
+
+    def _write(self, text: str) -> None:
+        stamp = time.strftime("%Y-%m-%d %H:%M:%S")
+        with open(self.path, "a") as handle:
+            handle.write(f"{stamp} {text}\n")
+
+    def stage_started(self, stage: str, step: int, target: int, timestep: float) -> None:
+        self._write(f"stage {stage}: from step {step}, at most to {target}")
+
+    def message(self, text: str) -> None:
+        self._write(text)
+
+
+def default_reporters(run_dir: Path, quiet: bool, rank: int = 0) -> list[Reporter]:
+    """The run log always; a progress bar on a terminal unless ``quiet`` (rank 0 only)."""
+    if rank != 0:
+        return []
+    reporters: list[Reporter] = [RunLog(run_dir)]
+    if not quiet and sys.stderr.isatty():
+        reporters.append(ProgressBar())
+    return reporters

@@ -1,0 +1,275 @@
+"""The run engine on tiny systems: files, statuses, failures, reproducibility, resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from lammps_heap import cli, engine, rundir
+from lammps_heap.config import load_config
+from lammps_heap.outputs import read_ave_time
+from lammps_heap.rundir import split_blocks
+
+from .conftest import DATA, TINY
+
+pytestmark = pytest.mark.lammps
+RESUME = DATA / "resume.toml"
+
+
+def _run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "lammps_heap", "run", *args, "--quiet"],
+        capture_output=True, text=True, timeout=600, cwd=cwd,
+    )  # fmt: skip
+
+
+def _block_steps(path: Path, kind: str) -> list[int]:
+    return [s for s, _ in split_blocks(path.read_text(), kind)[1]]
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("straight") / "run"
+    result = _run_cli(str(RESUME), "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def test_complete_run_leaves_every_file(straight):
+    summary = json.loads((straight / "summary.json").read_text())
+    assert summary["status"] == "done"
+    for key in (
+        "deck",
+        "config",
+        "log",
+        "run_log",
+        "profiles",
+        "series",
+        "monitor",
+        "dump",
+        "final_dump",
+        "final_restart",
+    ):
+        assert (straight / summary["outputs"][key]).stat().st_size > 0, key
+    assert summary["steps"]["averaging_window"] == [200_000, 300_000]
+    assert summary["steps"]["final"] == 300_000
+    assert summary["timings"]["steps_per_s"] > 0
+    assert summary["bed"]["grains"] + summary["bed"]["mobile"] == 80
+    assert summary["walls"]["mean_grains_on_wall_lo"] > 0
+    assert summary["walls"]["mean_grains_on_wall_hi"] > 0
+    assert summary["lammps_version"].startswith("2025.7.22")
+    # The resolved configuration reloads to the one that ran, and records versions and seed.
+    text = (straight / "config.toml").read_text()
+    assert "# lammps_heap: " in text and "# seed: 20260" in text
+    assert load_config(straight / "config.toml") == load_config(RESUME)
+    log = (straight / "run.log").read_text()
+    assert "stage settle:" in log and "status done" in log
+    # The deck as run is the one `deck` renders.
+    rendered = subprocess.run(
+        [sys.executable, "-m", "lammps_heap", "deck", str(RESUME)],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert (straight / "deck.lmp").read_text() == rendered
+
+
+def test_profiles_cover_the_tilt_on_one_block_each(straight):
+    steps = _block_steps(straight / "profiles.dat", "ave_chunk")
+    assert steps == list(range(162_000, 300_001, 2000))
+
+
+def test_same_seed_same_numbers_other_seed_other_numbers(straight, tmp_path):
+    again = tmp_path / "again"
+    assert _run_cli(str(RESUME), "--out", str(again)).returncode == 0
+    assert (again / "profiles.dat").read_bytes() == (straight / "profiles.dat").read_bytes()
+    assert (again / "final.dump").read_bytes() == (straight / "final.dump").read_bytes()
+    other = tmp_path / "other"
+    result = _run_cli(str(RESUME), "--out", str(other), "--set", "protocol.seed=7")
+    assert result.returncode == 0
+    a, b = (straight / "final.dump").read_text(), (other / "final.dump").read_text()
+    assert a != b
+
+
+def test_engine_run_matches_plain_lmp(tmp_path):
+    # The engine runs the deck in chunks (run N pre no post no): without checkpoints the
+    # trajectory is the one a stock `lmp -in deck.lmp` computes, bit for bit. (A
+    # checkpoint's write_restart migrates atoms between processors' lists, which reorders
+    # force sums: runs with checkpoints agree in statistics, not in bits.)
+    from .conftest import run_lmp
+
+    out = tmp_path / "engine"
+    assert _run_cli(str(TINY), "--out", str(out), "--set", "steady.mode=fixed").returncode == 0
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    (plain / "deck.lmp").write_text((out / "deck.lmp").read_text())
+    assert run_lmp(plain / "deck.lmp", plain).returncode == 0
+    assert (plain / "final.dump").read_bytes() == (out / "final.dump").read_bytes()
+    assert (plain / "profiles.dat").read_bytes() == (out / "profiles.dat").read_bytes()
+
+
+def test_refuses_a_finished_run_without_force(straight, tmp_path):
+    result = _run_cli(str(RESUME), "--out", str(straight))
+    assert result.returncode == 2
+    assert "holds a run with status done" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def _wait_for(predicate, timeout=120.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError("timed out")
+
+
+def _measuring(run_dir: Path) -> bool:
+    state = rundir.read_json(run_dir / "state.json")
+    return bool(state) and state["stage"] == "measure" and state["step"] > 200_000
+
+
+@pytest.mark.parametrize("how", [signal.SIGINT, signal.SIGKILL])
+def test_interrupt_then_resume_gives_a_straight_runs_statistics(straight, tmp_path, how):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lammps_heap", "run", str(RESUME), "--out", str(out), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    _wait_for(lambda: _measuring(out))
+    proc.send_signal(how)
+    _, err = proc.communicate(timeout=120)
+    if how == signal.SIGINT:
+        assert proc.returncode == 130, err
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["status"] == "interrupted"
+        assert "--resume" in summary["message"]
+    else:
+        assert proc.returncode == -signal.SIGKILL
+    stopped_at = rundir.read_json(out / "state.json")["step"]
+    assert stopped_at < 300_000
+
+    result = _run_cli("--resume", str(out))
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    ref = json.loads((straight / "summary.json").read_text())
+    assert summary["status"] == "done"
+    assert summary["steps"] == ref["steps"]
+    for name, kind in rundir.BLOCK_FILES.items():
+        assert _block_steps(out / name, kind) == _block_steps(straight / name, kind), name
+        assert not (out / (name + rundir.OLD_SUFFIX)).exists()
+    # Up to the checkpoint the two runs are the same run, bit for bit.
+    header, blocks = split_blocks((out / "profiles.dat").read_text(), "ave_chunk")
+    _, ref_blocks = split_blocks((straight / "profiles.dat").read_text(), "ave_chunk")
+    before = [b for s, b in blocks if s <= stopped_at]
+    assert before == [b for s, b in ref_blocks if s <= stopped_at]
+    monitor = (out / "monitor.csv").read_text().splitlines()
+    assert len(monitor) == len((straight / "monitor.csv").read_text().splitlines())
+
+
+def test_lammps_failure_is_reported_with_lammps_message(tmp_path):
+    # Grains thrown at 1000 sqrt(gd) leave the box through its fixed floor: LAMMPS stops
+    # with "Lost atoms". Nothing outside the run directory is touched.
+    elsewhere = tmp_path / "cwd"
+    elsewhere.mkdir()
+    out = tmp_path / "run"
+    result = _run_cli(
+        str(TINY), "--out", str(out), "--set", "protocol.initial_speed=1000", cwd=elsewhere
+    )
+    assert result.returncode == 1
+    assert "Traceback" not in result.stderr
+    assert "ERROR: Lost atoms" in result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed"
+    assert summary["lammps_message"].startswith("ERROR: Lost atoms")
+    assert list(elsewhere.iterdir()) == []
+
+
+def test_broken_deck_fails_cleanly_in_process(tmp_path):
+    config = load_config(TINY)
+    engine.prepare_run_dir(config, tmp_path, force=False)
+    deck = (tmp_path / "deck.lmp").read_text()
+    (tmp_path / "deck.lmp").write_text(
+        deck.replace("pair_style      granular", "pair_style      no_such_style")
+    )
+    summary = engine.HeapRun(config, tmp_path).execute()
+    assert summary["status"] == "failed"
+    assert "no_such_style" in summary["lammps_message"]
+    assert json.loads((tmp_path / "summary.json").read_text())["status"] == "failed"
+
+
+def test_detection_on_a_short_real_run_at_low_angle_is_arrested(tmp_path):
+    out = tmp_path / "run"
+    result = _run_cli(
+        str(TINY), "--out", str(out), "--set", "protocol.theta=5",
+        "--set", "protocol.transient_steps=40000", "--set", "steady.max_transient_steps=400000",
+        "--set", "steady.min_effective_samples=5", "--set", "steady.arrested_speed=0.2",
+    )  # fmt: skip
+    assert result.returncode == 3, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "arrested"
+    assert summary["steady"]["rms_speed"] < 0.2
+    assert "measure" not in summary["timings"]["stages"]
+    assert (out / "steady.json").exists() and (out / "final.dump").exists()
+
+
+def test_detection_on_a_short_real_run_finds_a_steady_window(tmp_path):
+    out = tmp_path / "run"
+    result = _run_cli(
+        str(TINY), "--out", str(out), "--set", "steady.max_transient_steps=600000",
+        "--set", "steady.min_effective_samples=5",
+    )  # fmt: skip
+    summary = json.loads((out / "summary.json").read_text())
+    assert result.returncode == 0, summary["message"]
+    start, end = summary["steps"]["averaging_window"]
+    tilt = summary["steps"]["tilt"]
+    assert start >= tilt + 20000 and start % 2000 == 0
+    assert end - start == 10000 and summary["steps"]["final"] >= end
+    steady = json.loads((out / "steady.json").read_text())
+    assert steady["status"] == "steady"
+    assert {s["name"] for s in steady["series"]} == {"ke_mobile", "flow_rate", "vx_creep"}
+    series = read_ave_time(out / "series.dat")
+    assert series["step"].iloc[-1] == summary["steps"]["final"]
+
+
+def test_too_short_a_budget_is_not_steady(tmp_path):
+    out = tmp_path / "run"
+    result = _run_cli(
+        str(TINY), "--out", str(out), "--set", "steady.max_transient_steps=30000",
+        "--set", "steady.min_effective_samples=50",
+    )  # fmt: skip
+    assert result.returncode == 3
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "not_steady"
+    assert "not stationary 30000 steps after the tilt" in summary["message"]
+
+
+def test_resume_refuses_a_finished_run(straight, capsys):
+    assert cli.main(["run", "--resume", str(straight)]) == 2
+    assert "holds a finished run" in capsys.readouterr().err
+
+
+def test_two_ranks_run_the_same_protocol(tmp_path):
+    if os.environ.get("CI_NO_MPI"):
+        pytest.fail("MPI is part of the wheel; CI_NO_MPI is not a supported setting")
+    out = tmp_path / "run"
+    result = subprocess.run(
+        [sys.executable, "-m", "lammps_heap", "run", str(TINY), "--out", str(out),
+         "--quiet", "--ranks", "2"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "done"
+    assert "processors" not in summary
+    assert (
+        "2 by" in (out / "log.lammps").read_text()
+        or "MPI tasks" in (out / "log.lammps").read_text()
+    )
