@@ -65,33 +65,47 @@ def cmd_deck(args: argparse.Namespace) -> int:
 
 
 RUN_EXIT = {"done": 0, "failed": 1, "arrested": 3, "not_steady": 3, "interrupted": 130}
-MPI_WORKER = "LAMMPS_HEAP_MPI_WORKER"
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     from lammps_heap import engine
     from lammps_heap.reporters import default_reporters
 
+    if args.execute is not None:  # an MPI rank: the parent prepared the run directory
+        return _execute_rank(args)
     if args.ranks < 1:
         raise ConfigError("--ranks", args.ranks, "must be >= 1")
     if args.resume is None and args.out is None:
         raise ConfigError("--out", None, "give the run directory: run CONFIG --out DIR")
-    if args.ranks > 1 and not os.environ.get(MPI_WORKER):
-        return _run_on_ranks(args)
-    rank = int(os.environ.get("PMI_RANK", "0"))
-    if args.resume is not None:
-        run_dir = args.resume
-        reporters = default_reporters(Path(run_dir), args.quiet, rank)
-        summary = engine.resume_point(run_dir, reporters=reporters)
+    config = _load(args) if args.resume is None else None
+    run_dir = args.resume if args.resume is not None else args.out
+    config, path, resuming = engine.plan_run(
+        config, run_dir, resume=args.resume is not None, force=args.force
+    )
+    if args.ranks > 1:
+        argv = ["run", "--execute", str(path), "--mode", "resume" if resuming else "fresh"]
+        command, env = engine.mpi_command(args.ranks, argv + (["--quiet"] if args.quiet else []))
+        code = subprocess.call(command, env=env)
+        summary = engine.rundir.read_json(path / engine.rundir.SUMMARY)
+        if summary is None:
+            raise RunError(f"mpiexec exited with status {code} and no summary", run_dir=str(path))
     else:
-        config = _load(args)
-        run_dir = args.out
-        if rank == 0:
-            engine.prepare_run_dir(config, Path(run_dir), force=args.force)
-        reporters = default_reporters(Path(run_dir), args.quiet, rank)
-        summary = engine.HeapRun(config, Path(run_dir), reporters).execute(resume=False)
-    if rank == 0:
-        _report(summary, run_dir)
+        reporters = default_reporters(path, args.quiet)
+        summary = engine.HeapRun(config, path, reporters).execute(resume=resuming)
+    _report(summary, str(path))
+    return RUN_EXIT.get(summary["status"], 1)
+
+
+def _execute_rank(args: argparse.Namespace) -> int:
+    from lammps_heap import engine
+    from lammps_heap.config import load_config
+    from lammps_heap.reporters import default_reporters
+
+    path = Path(args.execute)
+    rank = int(os.environ.get("PMI_RANK", "0"))
+    config = load_config(path / engine.rundir.CONFIG)
+    reporters = default_reporters(path, args.quiet, rank)
+    summary = engine.HeapRun(config, path, reporters).execute(resume=args.mode == "resume")
     return RUN_EXIT.get(summary["status"], 1)
 
 
@@ -101,27 +115,6 @@ def _report(summary: dict, run_dir: str) -> None:
     print(line, file=sys.stderr if status != "done" else sys.stdout)
     if status == "failed" and summary.get("lammps_message"):
         print(f"lammps-heap: LAMMPS said: {summary['lammps_message']}", file=sys.stderr)
-
-
-def _run_on_ranks(args: argparse.Namespace) -> int:
-    from lammps_heap import engine
-
-    argv = ["run"]
-    if args.resume is not None:
-        argv += ["--resume", args.resume]
-    else:
-        if args.config:
-            argv.append(args.config)
-        argv += ["--out", args.out]
-        for o in args.overrides:
-            argv += ["--set", o]
-        if args.force:
-            argv.append("--force")
-    if args.quiet:
-        argv.append("--quiet")
-    command, env = engine.mpi_command(args.ranks, argv)
-    env[MPI_WORKER] = "1"
-    return subprocess.call(command, env=env)
 
 
 def _planned(name: str) -> Callable[[argparse.Namespace], int]:
@@ -165,6 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--ranks", type=int, default=1, help="MPI ranks (mpiexec from the mpich wheel)"
     )
+    run.add_argument("--execute", metavar="DIR", help=argparse.SUPPRESS)
+    run.add_argument("--mode", choices=("fresh", "resume"), default="fresh", help=argparse.SUPPRESS)
     run.set_defaults(func=cmd_run)
 
     for name, text in PLANNED.items():

@@ -524,26 +524,21 @@ def prepare_run_dir(config: SimulationConfig, run_dir: Path, force: bool) -> Non
     rundir.atomic_write_text(run_dir / rundir.DECK, render_deck(config))
 
 
-def run_point(
-    config: SimulationConfig,
-    run_dir: str | Path,
-    *,
-    force: bool = False,
-    quiet: bool = False,
-    reporters: list[Reporter] | None = None,
-) -> dict[str, Any]:
-    """Run one point into ``run_dir`` from scratch; returns the summary."""
-    run_dir = Path(run_dir)
-    prepare_run_dir(config, run_dir, force)
-    reps = reporters if reporters is not None else default_reporters(run_dir, quiet)
-    return HeapRun(config, run_dir, reps).execute(resume=False)
+def plan_run(
+    config: SimulationConfig | None, run_dir: str | Path, *, resume: bool, force: bool = False
+) -> tuple[SimulationConfig, Path, bool]:
+    """Get ``run_dir`` ready and say how to go on: (config, run_dir, resume?).
 
-
-def resume_point(
-    run_dir: str | Path, *, quiet: bool = False, reporters: list[Reporter] | None = None
-) -> dict[str, Any]:
-    """Continue the run in ``run_dir`` from its newest checkpoint (start over if none)."""
+    A fresh run writes the deck and the resolved configuration (refusing a directory
+    that holds a run unless ``force``). A resume reloads the configuration that ran and
+    goes on from the newest checkpoint, or starts over when there is none yet.
+    """
     run_dir = Path(run_dir)
+    if not resume:
+        if config is None:
+            raise ValueError("a fresh run needs a configuration")
+        prepare_run_dir(config, run_dir, force)
+        return config, run_dir, False
     summary = rundir.read_json(run_dir / rundir.SUMMARY) or {}
     if summary.get("status") in rundir.FINISHED:
         raise ConfigError(
@@ -553,20 +548,30 @@ def resume_point(
         raise ConfigError("--resume", str(run_dir), "holds no run (no config.toml)")
     config = load_config(run_dir / rundir.CONFIG)
     state = rundir.read_json(run_dir / rundir.STATE)
-    has_checkpoint = (
-        state is not None and (run_dir / f"checkpoint.{state['checkpoint']}.restart").exists()
-    )
+    if state is None or not (run_dir / f"checkpoint.{state['checkpoint']}.restart").exists():
+        prepare_run_dir(config, run_dir, force=True)  # killed before its first checkpoint
+        return config, run_dir, False
+    return config, run_dir, True
+
+
+def run_point(
+    config: SimulationConfig | None,
+    run_dir: str | Path,
+    *,
+    resume: bool = False,
+    force: bool = False,
+    quiet: bool = False,
+    reporters: list[Reporter] | None = None,
+) -> dict[str, Any]:
+    """Run one point into ``run_dir`` (or resume it); returns the summary."""
+    config, run_dir, resuming = plan_run(config, run_dir, resume=resume, force=force)
     reps = reporters if reporters is not None else default_reporters(run_dir, quiet)
-    if not has_checkpoint:
-        (run_dir / rundir.STATE).unlink(missing_ok=True)
-        (run_dir / rundir.SUMMARY).unlink(missing_ok=True)
-        prepare_run_dir(config, run_dir, force=True)
-        return HeapRun(config, run_dir, reps).execute(resume=False)
-    return HeapRun(config, run_dir, reps).execute(resume=True)
+    return HeapRun(config, run_dir, reps).execute(resume=resuming)
 
 
 def mpi_command(ranks: int, argv: list[str]) -> tuple[list[str], dict[str, str]]:
-    """The mpiexec command line (from the mpich wheel) and environment for ``ranks``."""
+    """The mpiexec command line (from the mpich wheel) and environment that run
+    ``python -m lammps_heap ARGV`` on ``ranks`` MPI ranks."""
     from lammps_heap._mpi import lib_dir
 
     mpiexec = shutil.which("mpiexec", path=str(Path(sys.executable).parent)) or shutil.which(

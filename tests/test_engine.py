@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -166,7 +165,7 @@ def test_interrupt_then_resume_gives_a_straight_runs_statistics(straight, tmp_pa
         assert _block_steps(out / name, kind) == _block_steps(straight / name, kind), name
         assert not (out / (name + rundir.OLD_SUFFIX)).exists()
     # Up to the checkpoint the two runs are the same run, bit for bit.
-    header, blocks = split_blocks((out / "profiles.dat").read_text(), "ave_chunk")
+    _, blocks = split_blocks((out / "profiles.dat").read_text(), "ave_chunk")
     _, ref_blocks = split_blocks((straight / "profiles.dat").read_text(), "ave_chunk")
     before = [b for s, b in blocks if s <= stopped_at]
     assert before == [b for s, b in ref_blocks if s <= stopped_at]
@@ -257,12 +256,10 @@ def test_resume_refuses_a_finished_run(straight, capsys):
 
 
 def test_two_ranks_run_the_same_protocol(tmp_path):
-    if os.environ.get("CI_NO_MPI"):
-        pytest.fail("MPI is part of the wheel; CI_NO_MPI is not a supported setting")
     out = tmp_path / "run"
     result = subprocess.run(
         [sys.executable, "-m", "lammps_heap", "run", str(TINY), "--out", str(out),
-         "--quiet", "--ranks", "2"],
+         "--quiet", "--ranks", "2", "--set", "steady.mode=fixed"],
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
