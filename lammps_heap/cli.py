@@ -18,7 +18,6 @@ from lammps_heap import __version__
 from lammps_heap.errors import ConfigError, DeckError, LammpsHeapError, RunError
 
 PLANNED = {
-    "analyze": "profiles and fits (h, lambda, mu(I)) of a run directory or a CSV profile table",
     "sweep": "parameter grids on every core or a Dask cluster, ending in the paper's figures",
     "crosscheck": "the contact law against an independent in-house implementation",
     "plot": "redraw a sweep's figures from its stored results",
@@ -117,6 +116,33 @@ def _report(summary: dict, run_dir: str) -> None:
         print(f"lammps-heap: LAMMPS said: {summary['lammps_message']}", file=sys.stderr)
 
 
+def cmd_analyze(args: argparse.Namespace) -> int:
+    import json
+
+    import pandas as pd
+
+    from lammps_heap import analysis as an
+
+    path = Path(args.path)
+    window = tuple(args.creep_window) if args.creep_window else None
+    if path.is_dir():
+        result = an.analyze_run_dir(path, creep_window=window)
+        an.write_analysis(result, path)
+    elif path.is_file():
+        try:
+            table = pd.read_csv(path)
+        except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+            raise an.AnalysisError(f"{path}: not a CSV table ({exc})") from None
+        result = an.analyze_table(table, source=str(path), creep_window=window)
+    else:
+        raise ConfigError("PATH", str(path), "no such run directory or CSV file")
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=2))
+    else:
+        print(an.format_report(result), end="")
+    return 0
+
+
 def _planned(name: str) -> Callable[[argparse.Namespace], int]:
     def run(args: argparse.Namespace) -> int:
         print(f"lammps-heap: '{name}' is not built yet ({PLANNED[name]})", file=sys.stderr)
@@ -161,6 +187,23 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--execute", metavar="DIR", help=argparse.SUPPRESS)
     run.add_argument("--mode", choices=("fresh", "resume"), default="fresh", help=argparse.SUPPRESS)
     run.set_defaults(func=cmd_run)
+
+    analyze = sub.add_parser(
+        "analyze",
+        help="profiles and fits (phi0, l_nu, h, lambda, mu(I)) of a run directory or CSV table",
+        description="PATH is a run directory (writes analysis.json and profiles.csv there) "
+        "or a CSV table with columns y, phi, vx and optionally vx_err, phi_err (y in d).",
+    )
+    analyze.add_argument("path", metavar="PATH")
+    analyze.add_argument("--json", action="store_true", help="print one JSON object")
+    analyze.add_argument(
+        "--creep-window",
+        nargs=2,
+        type=float,
+        metavar=("Y_MIN", "Y_MAX"),
+        help="fit the creep zone over this y range instead of the rule's window",
+    )
+    analyze.set_defaults(func=cmd_analyze)
 
     for name, text in PLANNED.items():
         planned = sub.add_parser(name, help=f"{text} (not built yet)")

@@ -1,0 +1,261 @@
+"""The measurements of one run (or of a profile table from anywhere): profiles, the
+paper's fits and the momentum balance, as one result object.
+
+Side effects (reading a run directory, writing analysis.json and profiles.csv) live in
+:func:`analyze_run_dir` and :func:`write_analysis`; everything else is pure.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from lammps_heap import contact, fits, rundir
+from lammps_heap.config import SimulationConfig, load_config
+from lammps_heap.errors import LammpsHeapError
+from lammps_heap.profiles import (
+    Cell,
+    MomentumBalance,
+    build_profiles,
+    momentum_balance,
+    read_ave_chunk,
+    read_snapshots,
+)
+
+ANALYSIS = "analysis.json"
+PROFILES_CSV = "profiles.csv"
+
+
+class AnalysisError(LammpsHeapError):
+    """The input cannot be analysed at all (a missing file, a table without y)."""
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """Profiles and fits of one run or one table.
+
+    ``phi_column`` says which solid fraction the tanh fit used: ``phi_disc`` (exact disc
+    areas from snapshots), ``phi_disc_centre`` (discs counted at their centres) or ``phi``
+    (a user table's own).
+    """
+
+    source: str
+    profiles: pd.DataFrame
+    phi_column: str
+    solid_fraction: fits.FitResult
+    flowing: fits.FitResult
+    creep: fits.FitResult
+    mu_of_i: fits.FitResult
+    balance: MomentumBalance | None = None
+    window: tuple[int, int] | None = None
+    n_blocks: int = 0
+    n_snapshots: int = 0
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON document of ``analyze --json``: every headline number as
+        {"value", "stderr"} (null with a "reason" when its fit could not be made)."""
+
+        def est(result: fits.FitResult, name: str) -> dict[str, Any]:
+            if result.ok and name in result.params:
+                e = result.params[name]
+                return {"value": _num(e.value), "stderr": _num(e.stderr)}
+            return {"value": None, "stderr": None, "reason": result.reason}
+
+        out: dict[str, Any] = {"source": self.source}
+        for name in ("phi0", "y0", "l_nu", "h"):
+            out[name] = est(self.solid_fraction, name)
+        out["lambda"] = est(self.creep, "lambda")
+        out["creep_window"] = list(self.creep.window) if self.creep.window else None
+        out["h_velocity"] = est(self.flowing, "h_v")
+        for name in ("mu_s", "mu_2", "I0"):
+            out[name] = est(self.mu_of_i, name)
+        out["fits"] = {
+            "solid_fraction": self.solid_fraction.to_dict(),
+            "flowing_thickness": self.flowing.to_dict(),
+            "creep": self.creep.to_dict(),
+            "mu_of_i": self.mu_of_i.to_dict(),
+        }
+        out["phi_column"] = self.phi_column
+        if self.balance is not None:
+            out["momentum_balance"] = {
+                "residual_xy": _num(self.balance.residual_xy),
+                "residual_yy": _num(self.balance.residual_yy),
+            }
+        out["window"] = list(self.window) if self.window else None
+        out["n_blocks"], out["n_snapshots"] = self.n_blocks, self.n_snapshots
+        out["notes"] = list(self.notes)
+        return json.loads(json.dumps(out, default=_num))
+
+
+def _num(x: Any) -> Any:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def fit_profiles(
+    table: pd.DataFrame, phi_column: str, creep_window: tuple[float, float] | None = None
+) -> tuple[fits.FitResult, fits.FitResult, fits.FitResult, fits.FitResult]:
+    """The four fits of one profile table (y, phi, vx and optional errors, mu, I)."""
+    y = table["y"].to_numpy()
+    err = table.get(f"{phi_column}_err")
+    phi_fit = fits.fit_solid_fraction(y, table[phi_column], None if err is None else err)
+    y_surface = phi_fit["y0"].value if phi_fit.ok else None
+    vx_err = table.get("vx_err", None)
+    creep = fits.fit_creep(y, table["vx"], vx_err, window=creep_window, y_surface=y_surface)
+    if y_surface is not None:
+        flowing = fits.flowing_thickness(y, table["vx"], y_surface)
+    else:
+        flowing = fits.FitResult(
+            "flowing_thickness", False, reason="no free surface (phi fit failed)"
+        )
+    if {"mu", "inertial_number"} <= set(table.columns) and phi_fit.ok:
+        mask = fits.dense_flow_mask(
+            y, table[phi_column], phi_fit["phi0"].value, creep.window if creep.ok else None
+        ) & (y <= y_surface)
+        mu_err = table["mu_err"][mask] if "mu_err" in table else None
+        mu_fit = fits.fit_mu_of_i(table["inertial_number"][mask], table["mu"][mask], mu_err)
+    else:
+        mu_fit = fits.FitResult(
+            "mu_of_i", False, reason="no stress profiles (mu, I) or no free surface"
+        )
+    return phi_fit, flowing, creep, mu_fit
+
+
+def analyze_table(
+    table: pd.DataFrame, source: str = "table", creep_window: tuple[float, float] | None = None
+) -> Analysis:
+    """Fits of a user's table: columns y (d), phi, vx, optionally vx_err, phi_err."""
+    missing = {"y", "phi", "vx"} - set(table.columns)
+    if missing:
+        raise AnalysisError(
+            f"{source}: the table needs columns y, phi, vx (missing {sorted(missing)})"
+        )
+    table = table.sort_values("y").reset_index(drop=True)
+    phi_fit, flowing, creep, mu_fit = fit_profiles(table, "phi", creep_window)
+    return Analysis(source, table, "phi", phi_fit, flowing, creep, mu_fit)
+
+
+def cell_of(config: SimulationConfig) -> Cell:
+    theta = config.protocol.theta_rad
+    return Cell(
+        length=config.geometry.length,
+        gap=config.geometry.gap,
+        bin_width=config.output.bin_width,
+        rho_s=contact.grain_density(config.material.mass_model),
+        gravity=(math.sin(theta), -math.cos(theta)),
+    )
+
+
+def averaging_window(
+    config: SimulationConfig,
+    summary: dict[str, Any],
+    steps: np.ndarray,
+) -> tuple[tuple[int, int], str | None]:
+    """The run's averaging window (from summary.json), or, for a run that has none (not
+    finished, arrested, not steady), its last average_steps, with a note."""
+    window = (summary.get("steps") or {}).get("averaging_window")
+    if window:
+        return (int(window[0]), int(window[1])), None
+    last = int(steps.max())
+    first = max(
+        int(steps.min()) - config.protocol.block_steps, last - config.protocol.average_steps
+    )
+    return (first, last), (
+        f"the run has no averaging window (status {summary.get('status')}); "
+        f"using its last blocks ({first}, {last}]"
+    )
+
+
+def analyze_run_dir(
+    run_dir: str | Path, creep_window: tuple[float, float] | None = None
+) -> Analysis:
+    """Profiles, fits and momentum balance of a run directory's averaging window."""
+    run_dir = Path(run_dir)
+    if not (run_dir / rundir.CONFIG).exists() or not (run_dir / "profiles.dat").exists():
+        raise AnalysisError(
+            f"{run_dir}: not a run directory with profiles (config.toml, profiles.dat)"
+        )
+    config = load_config(run_dir / rundir.CONFIG)
+    summary = rundir.read_json(run_dir / rundir.SUMMARY) or {}
+    chunks = read_ave_chunk(run_dir / "profiles.dat")
+    if chunks.empty:
+        raise AnalysisError(f"{run_dir}/profiles.dat holds no profile block yet")
+    window, note = averaging_window(config, summary, chunks["step"].to_numpy())
+    notes = [note] if note else []
+    dump = run_dir / "grains.dump"
+    snapshots = read_snapshots(dump, *window) if dump.exists() else []
+    cell = cell_of(config)
+    profiles = build_profiles(chunks, cell, window, snapshots)
+    phi_column = "phi_disc" if snapshots else "phi_disc_centre"
+    if not snapshots:
+        notes.append(
+            "no snapshots in the window: phi counts each disc at its centre "
+            "(layering shows in bins narrower than d)"
+        )
+    phi_fit, flowing, creep, mu_fit = fit_profiles(profiles.table, phi_column, creep_window)
+    bed_top = fits.BED_LAYERS
+    balance = momentum_balance(profiles, cell, y_min=bed_top)
+    return Analysis(
+        source=str(run_dir), profiles=profiles.table, phi_column=phi_column,
+        solid_fraction=phi_fit, flowing=flowing, creep=creep, mu_of_i=mu_fit,
+        balance=balance, window=window, n_blocks=profiles.n_blocks,
+        n_snapshots=profiles.n_snapshots, notes=tuple(notes),
+    )  # fmt: skip
+
+
+def write_analysis(analysis: Analysis, run_dir: str | Path) -> None:
+    """analysis.json and profiles.csv (with the momentum-balance columns) in ``run_dir``."""
+    run_dir = Path(run_dir)
+    rundir.atomic_write_json(run_dir / ANALYSIS, analysis.to_dict())
+    table = analysis.profiles.copy()
+    if analysis.balance is not None:
+        for col in ("sigma_xy_predicted", "sigma_yy_predicted"):
+            table[col] = analysis.balance.table[col].to_numpy()
+    rundir.atomic_write_text(run_dir / PROFILES_CSV, table.to_csv(index=False, float_format="%.8g"))
+
+
+def format_report(analysis: Analysis) -> str:
+    """A readable account of an analysis for the terminal."""
+    d = analysis.to_dict()
+    lines = [f"analysis of {analysis.source}"]
+    if analysis.window:
+        lines.append(
+            f"averaging window: steps ({analysis.window[0]}, {analysis.window[1]}], "
+            f"{analysis.n_blocks} blocks, {analysis.n_snapshots} snapshots"
+        )
+    lines.append(f"solid fraction fitted: {analysis.phi_column}")
+
+    def row(label: str, key: str, unit: str = "") -> str:
+        v = d[key]
+        if v["value"] is None:
+            return f"  {label:34s} cannot fit: {v['reason']}"
+        err = "" if v["stderr"] is None else f" +- {v['stderr']:.3g}"
+        return f"  {label:34s} {v['value']:.4g}{err} {unit}".rstrip()
+
+    lines += [
+        row("phi0 (bulk solid fraction)", "phi0"),
+        row("y0 (free surface)", "y0", "d"),
+        row("l_nu (tanh width)", "l_nu", "d"),
+        row("h = 2 l_nu", "h", "d"),
+        row("h_v (flowing layer from V_x)", "h_velocity", "d"),
+        row("lambda (creep length)", "lambda", "d"),
+    ]
+    if d["creep_window"]:
+        lo, hi = d["creep_window"]
+        lines.append(f"  {'creep window':34s} {lo:.3g} <= y <= {hi:.3g} d")
+    lines += [row("mu_s", "mu_s"), row("mu_2", "mu_2"), row("I0", "I0")]
+    if "momentum_balance" in d:
+        mb = d["momentum_balance"]
+        lines.append(
+            f"  {'momentum balance residual':34s} xy {mb['residual_xy']:.3g}, "
+            f"yy {mb['residual_yy']:.3g} (max |measured - predicted| / max |predicted|)"
+        )
+    lines += [f"note: {n}" for n in analysis.notes]
+    return "\n".join(lines) + "\n"

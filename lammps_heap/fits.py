@@ -1,0 +1,327 @@
+"""The paper's fits, as pure functions on profiles from anywhere (lengths in d).
+
+Each fit returns a small frozen result: values, standard errors, the window used and a
+goodness of fit (reduced chi^2), or ``ok = False`` with the reason it could not be made.
+
+- :func:`fit_solid_fraction`: phi(y) = phi0/2 (1 + tanh(-(y - y0)/l_nu)), h = 2 l_nu
+  (Camenen & Richard eq. 2, after Richard et al. 2008).
+- :func:`flowing_thickness`: the flowing layer read from V_x instead (a documented rule).
+- :func:`fit_creep`: V_x = v0 exp((y - y_ref)/lambda) in the creep zone.
+- :func:`fit_mu_of_i`: mu(I) = mu_s + (mu_2 - mu_s)/(I0/I + 1) (Jop, Forterre & Pouliquen
+  2005) on the dense-flow points.
+- :func:`fit_line`: straight lines across runs (l_nu vs tan theta, lambda vs h).
+
+Standard errors come from the covariance of a weighted least-squares fit with the
+per-point errors taken as absolute (``absolute_sigma``); where no errors are given the
+residual scatter sets them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize
+
+# Window rules (README, "Fits").
+BED_LAYERS = 1.5  # d: points below this depth belong to the glued bed row and its contacts
+CREEP_TOP_FRACTION = 0.02  # creep zone: V_x below this fraction of V_x at the free surface
+NOISE_FLOOR_SIGMAS = 2.0  # ... and V_x at least this many standard errors above zero
+FLOWING_FRACTION = 0.1  # flowing layer by velocity: V_x above this fraction of its top value
+MIN_POINTS = 4
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A fitted value and its standard error."""
+
+    value: float
+    stderr: float
+
+    def to_dict(self) -> dict[str, float]:
+        return {"value": self.value, "stderr": self.stderr}
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """Parameters of a fit (name -> Estimate), the y or x window used, the number of
+    points, the reduced chi^2; or ``ok = False`` and the ``reason``."""
+
+    name: str
+    ok: bool
+    params: dict[str, Estimate] = field(default_factory=dict)
+    window: tuple[float, float] | None = None
+    n_points: int = 0
+    chi2_reduced: float = math.nan
+    reason: str = ""
+
+    def __getitem__(self, key: str) -> Estimate:
+        return self.params[key]
+
+    def to_dict(self) -> dict:
+        out: dict = {"ok": self.ok, "n_points": self.n_points, "window": self.window}
+        if self.ok:
+            out.update({k: v.to_dict() for k, v in self.params.items()})
+            out["chi2_reduced"] = self.chi2_reduced
+        else:
+            out["reason"] = self.reason
+        return out
+
+
+def _failed(name: str, reason: str, n: int = 0, window=None) -> FitResult:
+    return FitResult(name=name, ok=False, reason=reason, n_points=n, window=window)
+
+
+def _clean(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    arrays = tuple(np.asarray(a, dtype=float) for a in arrays)
+    good = np.all([np.isfinite(a) for a in arrays], axis=0)
+    return tuple(a[good] for a in arrays)
+
+
+def _errors(err: np.ndarray | None, n: int) -> tuple[np.ndarray | None, bool]:
+    if err is None:
+        return None, False
+    err = np.asarray(err, dtype=float)
+    if not np.all(np.isfinite(err)) or np.any(err <= 0):
+        return None, False
+    return err, True
+
+
+def _curve_fit(name, model, x, y, err, p0, bounds, names, window) -> FitResult:
+    sigma, absolute = _errors(err, len(x))
+    try:
+        popt, pcov = optimize.curve_fit(
+            model, x, y, p0=p0, sigma=sigma, absolute_sigma=absolute, bounds=bounds,
+            maxfev=20000,
+        )  # fmt: skip
+    except (RuntimeError, ValueError) as exc:
+        return _failed(name, f"the fit did not converge ({exc})", len(x), window)
+    perr = np.sqrt(np.diag(pcov))
+    if not np.all(np.isfinite(perr)):
+        return _failed(name, "the fit is degenerate (infinite parameter errors)", len(x), window)
+    resid = (y - model(x, *popt)) / (sigma if sigma is not None else 1.0)
+    dof = max(1, len(x) - len(popt))
+    chi2 = float(resid @ resid / dof)
+    if sigma is None:
+        chi2 = math.nan
+    params = {n: Estimate(float(v), float(e)) for n, v, e in zip(names, popt, perr, strict=True)}
+    return FitResult(name, True, params, window, len(x), chi2)
+
+
+# ------------------------------------------------------------------ solid fraction
+def tanh_profile(y: np.ndarray, phi0: float, y0: float, l_nu: float) -> np.ndarray:
+    """phi(y) = phi0/2 (1 + tanh(-(y - y0)/l_nu))."""
+    return 0.5 * phi0 * (1.0 + np.tanh(-(y - y0) / l_nu))
+
+
+def fit_solid_fraction(
+    y: np.ndarray, phi: np.ndarray, phi_err: np.ndarray | None = None, y_min: float = BED_LAYERS
+) -> FitResult:
+    """Fit phi(y) = phi0/2 (1 + tanh(-(y - y0)/l_nu)) for y >= y_min; adds h = 2 l_nu.
+
+    Window rule: every point above the bed layers (y >= y_min, default 1.5 d) up to the
+    top of the profile. Cannot fit a profile that never falls to half its bulk value.
+    """
+    y, phi = np.asarray(y, float), np.asarray(phi, float)
+    err = None if phi_err is None else np.asarray(phi_err, float)
+    keep = (y >= y_min) & np.isfinite(phi)
+    y, phi = y[keep], phi[keep]
+    err = None if err is None else err[keep]
+    window = (float(y.min()), float(y.max())) if len(y) else None
+    if len(y) < MIN_POINTS:
+        return _failed("solid_fraction", f"too few points ({len(y)}) above y = {y_min:g}", len(y))
+    bulk = float(np.median(phi[: max(3, len(phi) // 4)]))
+    if not bulk > 0 or phi.min() > 0.5 * bulk:
+        return _failed(
+            "solid_fraction",
+            "flat profile: phi never falls to half its bulk value (no free surface in range)",
+            len(y), window,
+        )  # fmt: skip
+    y0_guess = float(y[np.argmax(phi < 0.5 * bulk)])
+    result = _curve_fit(
+        "solid_fraction", tanh_profile, y, phi, err,
+        p0=(bulk, y0_guess, 1.0), bounds=([0, y.min() - 10, 1e-3], [1.5, y.max() + 10, 1e3]),
+        names=("phi0", "y0", "l_nu"), window=window,
+    )  # fmt: skip
+    if result.ok:
+        l_nu = result["l_nu"]
+        result.params["h"] = Estimate(2 * l_nu.value, 2 * l_nu.stderr)
+    return result
+
+
+def flowing_thickness(
+    y: np.ndarray, vx: np.ndarray, y_surface: float, fraction: float = FLOWING_FRACTION
+) -> FitResult:
+    """Thickness of the flowing layer read from V_x: h_v = y_surface - y_c, where y_c is the
+    highest depth below the surface at which V_x falls below ``fraction`` (0.1) of V_x at
+    the surface y_surface (the y0 of the tanh fit). A rule, not a fit: no error bar."""
+    y, vx = _clean(y, vx)
+    if len(y) < MIN_POINTS:
+        return _failed("flowing_thickness", "too few points")
+    v_top = float(np.interp(y_surface, y, vx))
+    if not v_top > 0:
+        return _failed("flowing_thickness", f"V_x at the surface is {v_top:.3g}: no flow")
+    below = (y < y_surface) & (vx < fraction * v_top)
+    if not below.any():
+        return _failed("flowing_thickness", "V_x never falls below the threshold: all flowing")
+    y_c = float(y[below].max())
+    return FitResult(
+        "flowing_thickness", True,
+        {"h_v": Estimate(y_surface - y_c, math.nan), "y_c": Estimate(y_c, math.nan)},
+        (y_c, y_surface), int((y >= y_c).sum()),
+    )  # fmt: skip
+
+
+# ------------------------------------------------------------------ creep
+def creep_window(
+    y: np.ndarray,
+    vx: np.ndarray,
+    vx_err: np.ndarray | None,
+    y_surface: float | None = None,
+    y_min: float = BED_LAYERS,
+) -> tuple[float, float] | None:
+    """The creep zone, by rule: above the bed layers (y >= y_min), below the dense flowing
+    layer (V_x < 2% of V_x at the free surface, or of the largest V_x), and above the noise
+    floor (V_x > 2 standard errors). The longest contiguous run of bins that satisfies all
+    three; None if there is none of at least 4 points."""
+    y, vx = np.asarray(y, float), np.asarray(vx, float)
+    err = np.zeros_like(vx) if vx_err is None else np.nan_to_num(np.asarray(vx_err, float))
+    v_ref = float(np.interp(y_surface, y, vx)) if y_surface is not None else float(np.nanmax(vx))
+    ok = (
+        (y >= y_min)
+        & (vx > NOISE_FLOOR_SIGMAS * err)
+        & (vx > 0)
+        & (vx < CREEP_TOP_FRACTION * v_ref)
+    )
+    if y_surface is not None:
+        ok &= y < y_surface
+    best, start = (0, 0), None
+    for i, good in enumerate([*ok, False]):
+        if good and start is None:
+            start = i
+        elif not good and start is not None:
+            if i - start > best[1] - best[0]:
+                best = (start, i)
+            start = None
+    if best[1] - best[0] < MIN_POINTS:
+        return None
+    return float(y[best[0]]), float(y[best[1] - 1])
+
+
+def fit_creep(
+    y: np.ndarray,
+    vx: np.ndarray,
+    vx_err: np.ndarray | None = None,
+    window: tuple[float, float] | None = None,
+    y_surface: float | None = None,
+) -> FitResult:
+    """Fit V_x = v0 exp((y - y_ref)/lambda) on log V_x, weighted by sigma_log = sigma_V/V,
+    over ``window`` (default: :func:`creep_window`). y_ref is the window's lower end.
+
+    Returns lambda, v0 and the slope 1/lambda with standard errors.
+    """
+    y, vx = np.asarray(y, float), np.asarray(vx, float)
+    err = None if vx_err is None else np.asarray(vx_err, float)
+    if window is None:
+        window = creep_window(y, vx, err, y_surface)
+        if window is None:
+            return _failed(
+                "creep",
+                "no creep zone: no run of >= 4 bins with 0 < V_x < 2% of the surface "
+                "velocity, above the bed and above the noise floor",
+            )
+    lo, hi = window
+    sel = (y >= lo) & (y <= hi) & (vx > 0)
+    if sel.sum() < MIN_POINTS:
+        return _failed("creep", f"too few positive V_x points ({int(sel.sum())}) in {window}",
+                       int(sel.sum()), window)  # fmt: skip
+    ys, logv = y[sel] - lo, np.log(vx[sel])
+    sig = None if err is None else err[sel] / vx[sel]
+    sig, absolute = _errors(sig, len(ys))
+    w = np.ones_like(ys) if sig is None else 1.0 / sig**2
+    # weighted linear least squares: log V = a + b (y - y_ref)
+    design = np.column_stack([np.ones_like(ys), ys])
+    cov = np.linalg.inv(design.T @ (design * w[:, None]))
+    a, b = cov @ (design.T @ (w * logv))
+    resid = logv - (a + b * ys)
+    dof = len(ys) - 2
+    chi2 = float((w * resid**2).sum() / dof) if dof > 0 else math.nan
+    if not absolute:
+        cov = cov * chi2  # errors from the scatter
+    if not b > 0:
+        return _failed("creep", f"V_x does not grow with y in {window} (slope {b:.3g})",
+                       len(ys), window)  # fmt: skip
+    b_err = math.sqrt(cov[1, 1])
+    lam = 1.0 / b
+    params = {
+        "lambda": Estimate(lam, b_err / b**2),
+        "v0": Estimate(math.exp(a), math.exp(a) * math.sqrt(cov[0, 0])),
+        "inverse_lambda": Estimate(b, b_err),
+        "y_ref": Estimate(lo, 0.0),
+    }
+    return FitResult("creep", True, params, window, len(ys), chi2 if absolute else math.nan)
+
+
+# ------------------------------------------------------------------ rheology
+def mu_of_i(i: np.ndarray, mu_s: float, mu_2: float, i0: float) -> np.ndarray:
+    """mu(I) = mu_s + (mu_2 - mu_s) / (I0/I + 1)."""
+    return mu_s + (mu_2 - mu_s) / (i0 / i + 1.0)
+
+
+def fit_mu_of_i(
+    inertial: np.ndarray, mu: np.ndarray, mu_err: np.ndarray | None = None
+) -> FitResult:
+    """Fit mu(I) = mu_s + (mu_2 - mu_s)/(I0/I + 1) to the given (dense-flow) points."""
+    i, m = np.asarray(inertial, float), np.asarray(mu, float)
+    err = None if mu_err is None else np.asarray(mu_err, float)
+    good = np.isfinite(i) & np.isfinite(m) & (i > 0)
+    if err is not None:
+        good &= np.isfinite(err)
+    i, m = i[good], m[good]
+    err = None if err is None else err[good]
+    window = (float(i.min()), float(i.max())) if len(i) else None
+    if len(i) < MIN_POINTS:
+        return _failed(
+            "mu_of_i", f"too few dense-flow points with I > 0 ({len(i)})", len(i), window
+        )
+    if np.ptp(np.log(i)) < math.log(3):
+        return _failed("mu_of_i", "I spans less than a factor 3: mu(I) is not constrained",
+                       len(i), window)  # fmt: skip
+    return _curve_fit(
+        "mu_of_i", mu_of_i, i, m, err,
+        p0=(float(m.min()), float(m.max()) + 0.05, float(np.median(i))),
+        bounds=([0, 0, 1e-6], [5, 10, 1e3]), names=("mu_s", "mu_2", "I0"), window=window,
+    )  # fmt: skip
+
+
+def dense_flow_mask(
+    y: np.ndarray,
+    phi: np.ndarray,
+    phi0: float,
+    creep: tuple[float, float] | None,
+    dense_fraction: float = 0.8,
+) -> np.ndarray:
+    """The dense-flow points for mu(I): phi >= 0.8 phi0 (not the dilute top) and above the
+    creep window's upper end (not the creep zone) and above the bed layers."""
+    y, phi = np.asarray(y, float), np.asarray(phi, float)
+    mask = (phi >= dense_fraction * phi0) & (y >= BED_LAYERS)
+    if creep is not None:
+        mask &= y > creep[1]
+    return mask
+
+
+# ------------------------------------------------------------------ across runs
+def fit_line(x: np.ndarray, y: np.ndarray, y_err: np.ndarray | None = None) -> FitResult:
+    """y = slope x + intercept, weighted by 1/y_err^2 when errors are given."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    err = None if y_err is None else np.asarray(y_err, float)
+    if len(x) < 3:
+        return _failed("line", f"too few points ({len(x)}) for a line with errors", len(x))
+    if np.ptp(x) == 0:
+        return _failed("line", "all x values are equal", len(x))
+    return _curve_fit(
+        "line", lambda t, s, c: s * t + c, x, y, err, p0=(0.0, float(np.mean(y))),
+        bounds=(-np.inf, np.inf), names=("slope", "intercept"),
+        window=(float(x.min()), float(x.max())),
+    )  # fmt: skip

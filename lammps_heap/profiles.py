@@ -1,0 +1,297 @@
+"""Depth profiles from a run's raw output, each value with a standard error.
+
+Profile building is kept apart from fitting (lammps_heap.fits): this module turns
+``fix ave/chunk`` blocks and per-grain snapshots into a table per depth y (in d, from the
+floor), and the fits take any such table, from this package or from elsewhere.
+
+Conventions (README, "Profile columns"):
+- Volumes are slab volumes V_bin = L * gap * dy; the 3D volume fraction ``phi_3d`` is the
+  grains' volume per slab volume. The paper's phi0 ~ 0.8 is the 2D area fraction of the
+  grains' equatorial discs, ``phi_disc`` = (disc area in the bin) / (L dy), counted with
+  exact circle-segment areas from the snapshots (``phi_disc_centre`` counts each disc at
+  its centre, which bins narrower than d turn into a layering pattern).
+- Velocities are mass weighted (Favre): V = sum(m v) / sum(m).
+- Stress: sigma = -(kinetic + virial) / V_bin, tension positive, the kinetic part taken
+  about the local mean flow (including its fluctuations in time): P = -sigma_yy,
+  tau = sigma_xy (> 0 when the layer above drags the layer below along +x).
+- Errors: each column is averaged over the blocks of the averaging window; its standard
+  error is sqrt(g var / n_blocks), with g the statistical inefficiency of the block series
+  (pymbar.timeseries.statistical_inefficiency; Chodera 2016).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from lammps_heap.outputs import iter_dump
+from lammps_heap.rundir import split_blocks
+
+
+def read_ave_chunk(path: str | Path) -> pd.DataFrame:
+    """A ``fix ave/chunk`` file as a tidy table: one row per (step, chunk), columns named
+    by the file's header (``Chunk Coord1 Ncount density/number vx ...``) plus ``step``."""
+    header, blocks = split_blocks(Path(path).read_text(), "ave_chunk")
+    if len(header) < 3:
+        raise ValueError(f"{path}: not a fix ave/chunk file (no 3-line header)")
+    names = header[2].lstrip("#").split()
+    rows = []
+    for step, block in blocks:
+        values = np.loadtxt(block[1:], ndmin=2)
+        rows.append(np.column_stack([np.full(len(values), step), values]))
+    data = np.vstack(rows) if rows else np.empty((0, len(names) + 1))
+    frame = pd.DataFrame(data, columns=["step", *names])
+    frame["step"] = frame["step"].astype(np.int64)
+    frame["Chunk"] = frame["Chunk"].astype(np.int64)
+    return frame
+
+
+def statistical_inefficiency(series: np.ndarray) -> float:
+    """g >= 1 of a time series (pymbar.timeseries.statistical_inefficiency); 1 when the
+    series is constant or too short to say."""
+    series = np.asarray(series, dtype=float)
+    if len(series) < 4 or np.ptp(series) == 0 or not np.all(np.isfinite(series)):
+        return 1.0
+    from lammps_heap.steady import _timeseries
+
+    try:
+        return max(1.0, float(_timeseries().statistical_inefficiency(series)))
+    except Exception:  # pymbar refuses degenerate series: treat them as uncorrelated
+        return 1.0
+
+
+def mean_and_error(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Column means of ``samples`` (n_blocks x n_bins) and their standard errors
+    sqrt(g s^2 / n), g the statistical inefficiency of each column's block series."""
+    samples = np.asarray(samples, dtype=float)
+    n = samples.shape[0]
+    mean = samples.mean(axis=0)
+    if n < 2:
+        return mean, np.full_like(mean, np.nan)
+    var = samples.var(axis=0, ddof=1)
+    g = np.array([statistical_inefficiency(samples[:, j]) for j in range(samples.shape[1])])
+    return mean, np.sqrt(g * var / n)
+
+
+@dataclass(frozen=True)
+class Cell:
+    """What turns per-bin sums into densities: the periodic length, the gap, the bin."""
+
+    length: float
+    gap: float
+    bin_width: float
+    rho_s: float
+    gravity: tuple[float, float]  # (g_x, g_y) = (sin theta, -cos theta)
+
+    @property
+    def bin_volume(self) -> float:
+        return self.length * self.gap * self.bin_width
+
+
+def block_profiles(chunks: pd.DataFrame, cell: Cell) -> dict[str, np.ndarray]:
+    """Per-block derived profiles (each array n_blocks x n_bins) from ave/chunk rows.
+
+    Every quantity is computed block by block from that block's per-grain means, so the
+    spread over blocks carries the statistical error.
+    """
+    steps = np.sort(chunks["step"].unique())
+    nb = int(chunks["Chunk"].max())
+
+    def col(name: str) -> np.ndarray:
+        table = chunks.pivot(index="step", columns="Chunk", values=name)
+        return table.reindex(index=steps, columns=range(1, nb + 1)).to_numpy(dtype=float)
+
+    count = col("Ncount")
+    vol = cell.bin_volume
+    mass = count * col("v_mass")  # total mass in the bin (block mean)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inv_m = np.where(mass > 0, 1.0 / mass, np.nan)
+        vx, vy, vz = (count * col(f"v_mv{a}") * inv_m for a in "xyz")
+        kin = {  # sum m (v_a - V_a)(v_b - V_b) = sum m v_a v_b - M V_a V_b
+            ab: count * col(f"v_mv{ab[0]}v{ab[1]}") - mass * va * vb
+            for ab, va, vb in (("xx", vx, vx), ("yy", vy, vy), ("zz", vz, vz), ("xy", vx, vy))
+        }
+        kin = {k: np.nan_to_num(v) for k, v in kin.items()}
+        temperature = (kin["xx"] + kin["yy"] + kin["zz"]) * inv_m / 3.0
+    virial = {
+        ab: count * col(f"c_virial[{i}]") for i, ab in ((1, "xx"), (2, "yy"), (3, "zz"), (4, "xy"))
+    }
+    # LAMMPS's per-atom stress is minus the pressure tensor times volume: c_virial is
+    # already -W; sigma = (-kinetic + c_virial)/V, tension positive.
+    sigma = {ab: (virial[ab] - kin[ab]) / vol for ab in virial}
+    return {
+        "n_grains": count,
+        "number_density": col("density/number"),
+        "mass_density": mass / vol,
+        "phi_3d": count * col("v_volume") / vol,
+        "phi_disc_centre": count * col("v_disc_area") / (cell.length * cell.bin_width),
+        "vx": np.nan_to_num(vx),
+        "vy": np.nan_to_num(vy),
+        "vz": np.nan_to_num(vz),
+        "vx_number": col("vx"),
+        "temperature": np.nan_to_num(temperature),
+        "sigma_xx": sigma["xx"],
+        "sigma_yy": sigma["yy"],
+        "sigma_zz": sigma["zz"],
+        "sigma_xy": sigma["xy"],
+        "wall_contacts": count * col("v_wall_contact"),
+        "wall_fx": count * col("v_wall_fx") / vol,
+        "wall_fy": count * col("v_wall_fy") / vol,
+        "wall_fn": count * col("v_wall_fn") / vol,
+        "coord": np.tile(col("Coord1")[0], (len(steps), 1)),
+    }
+
+
+def disc_fraction_snapshots(
+    snapshots: list[pd.DataFrame], length: float, edges: np.ndarray
+) -> np.ndarray:
+    """Exact equatorial-disc area fraction per bin, one row per snapshot.
+
+    A disc of radius r centred at y_c has, below the line y = t, the area
+    A(t) = r^2 (u sqrt(1 - u^2) + arcsin u + pi/2), u = clip((t - y_c)/r, -1, 1);
+    the part in [a, b) is A(b) - A(a). phi = sum over grains / (L (b - a)).
+    """
+    out = np.empty((len(snapshots), len(edges) - 1))
+    widths = np.diff(edges)
+    for k, frame in enumerate(snapshots):
+        r = frame["radius"].to_numpy()[:, None]
+        u = np.clip((edges[None, :] - frame["y"].to_numpy()[:, None]) / r, -1.0, 1.0)
+        below = r**2 * (u * np.sqrt(1.0 - u**2) + np.arcsin(u) + math.pi / 2)
+        out[k] = np.diff(below, axis=1).sum(axis=0) / (length * widths)
+    return out
+
+
+def read_snapshots(path: str | Path, first_step: int, last_step: int) -> list[pd.DataFrame]:
+    """Per-grain snapshots of a dump with first_step < step <= last_step."""
+    return [frame for step, frame in iter_dump(path) if first_step < step <= last_step]
+
+
+@dataclass(frozen=True)
+class Profiles:
+    """Window-averaged profiles: ``table`` has one row per bin, a column per quantity and a
+    ``<name>_err`` standard error beside each; ``window`` = (first, last step]."""
+
+    table: pd.DataFrame
+    window: tuple[int, int]
+    n_blocks: int
+    n_snapshots: int
+
+
+PROFILE_COLUMNS = (
+    "n_grains", "number_density", "mass_density", "phi_3d", "phi_disc_centre", "vx", "vy",
+    "vz", "vx_number", "temperature", "sigma_xx", "sigma_yy", "sigma_zz", "sigma_xy",
+    "wall_contacts", "wall_fx", "wall_fy", "wall_fn",
+)  # fmt: skip
+
+
+def build_profiles(
+    chunks: pd.DataFrame,
+    cell: Cell,
+    window: tuple[int, int],
+    snapshots: list[pd.DataFrame] | None = None,
+) -> Profiles:
+    """Average the blocks with window[0] < step <= window[1] into profiles with errors,
+    and derive P, tau, mu, shear rate, inertial number, wall friction and phi_disc."""
+    lo, hi = window
+    inside = chunks[(chunks["step"] > lo) & (chunks["step"] <= hi)]
+    if inside.empty:
+        raise ValueError(f"no profile blocks in the averaging window ({lo}, {hi}]")
+    blocks = block_profiles(inside, cell)
+    table = pd.DataFrame({"y": blocks["coord"][0]})
+    for name in PROFILE_COLUMNS:
+        mean, err = mean_and_error(blocks[name])
+        table[name], table[f"{name}_err"] = mean, err
+    n_snap = 0
+    if snapshots:
+        half = cell.bin_width / 2
+        edges = np.append(table["y"].to_numpy() - half, table["y"].iloc[-1] + half)
+        phi = disc_fraction_snapshots(snapshots, cell.length, edges)
+        table["phi_disc"], table["phi_disc_err"] = mean_and_error(phi)
+        n_snap = len(snapshots)
+    _derive(table, cell)
+    return Profiles(table=table, window=(lo, hi), n_blocks=len(blocks["coord"]), n_snapshots=n_snap)
+
+
+def _derive(t: pd.DataFrame, cell: Cell) -> None:
+    """P, tau, mu = tau/P, gamma_dot = dV_x/dy, I = gamma_dot d / sqrt(P/rho_s),
+    mu_w,eff = -<f_x>/<f_n> at the sidewalls; errors propagated to first order."""
+    y = t["y"].to_numpy()
+    t["pressure"], t["pressure_err"] = -t["sigma_yy"], t["sigma_yy_err"]
+    t["tau"], t["tau_err"] = t["sigma_xy"], t["sigma_xy_err"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p, tau = t["pressure"].to_numpy(), t["tau"].to_numpy()
+        mu = np.where(p > 0, tau / p, np.nan)
+        t["mu"] = mu
+        t["mu_err"] = np.abs(mu) * np.hypot(t["tau_err"] / tau, t["pressure_err"] / p)
+        vx, vx_err = t["vx"].to_numpy(), t["vx_err"].to_numpy()
+        gamma = np.gradient(vx, y) if len(y) > 1 else np.zeros_like(vx)
+        # central difference: var = (e[i+1]^2 + e[i-1]^2) / (2 dy)^2
+        e2 = np.square(np.nan_to_num(vx_err))
+        g_err = (
+            np.sqrt(np.r_[e2[1] + e2[0], e2[2:] + e2[:-2], e2[-1] + e2[-2]])
+            / (np.r_[y[1] - y[0], y[2:] - y[:-2], y[-1] - y[-2]])
+            if len(y) > 2
+            else np.full_like(vx, np.nan)
+        )
+        t["shear_rate"], t["shear_rate_err"] = gamma, g_err
+        inertial = np.where(p > 0, gamma / np.sqrt(p / cell.rho_s), np.nan)
+        t["inertial_number"] = inertial
+        t["inertial_number_err"] = np.abs(inertial) * np.hypot(
+            g_err / np.abs(gamma), 0.5 * t["pressure_err"] / p
+        )
+        fn = t["wall_fn"].to_numpy()
+        t["mu_wall_eff"] = np.where(fn > 0, -t["wall_fx"] / fn, np.nan)
+        t["mu_wall_eff_err"] = np.abs(t["mu_wall_eff"]) * np.hypot(
+            t["wall_fx_err"] / t["wall_fx"], t["wall_fn_err"] / fn
+        )
+
+
+@dataclass(frozen=True)
+class MomentumBalance:
+    """Measured stresses against the weight above each depth minus the sidewalls' share.
+
+    sigma_xy(y) = integral from y to the top of (rho g_x + f_wall,x) dy'
+    sigma_yy(y) = integral from y to the top of (rho g_y + f_wall,y) dy'  (g_y < 0)
+    (steady, fully developed flow; f_wall the sidewall force per volume). ``residual_*``
+    is the largest |measured - predicted| over the bins above the bed, in units of the
+    largest |predicted|.
+    """
+
+    table: pd.DataFrame
+    residual_xy: float
+    residual_yy: float
+
+
+def momentum_balance(profiles: Profiles, cell: Cell, y_min: float) -> MomentumBalance:
+    """Compare the measured sigma_xy, sigma_yy with the momentum balance above ``y_min``."""
+    t = profiles.table
+    dy = cell.bin_width
+    gx, gy = cell.gravity
+
+    def from_top(density: np.ndarray) -> np.ndarray:
+        # integral from the top of each bin's upper edge, plus half the bin itself
+        cumulative = np.cumsum(density[::-1])[::-1] * dy
+        return cumulative - 0.5 * density * dy
+
+    rho = t["mass_density"].to_numpy()
+    pred_xy = from_top(rho * gx + t["wall_fx"].to_numpy())
+    pred_yy = from_top(rho * gy + t["wall_fy"].to_numpy())
+    out = pd.DataFrame({
+        "y": t["y"], "sigma_xy": t["sigma_xy"], "sigma_xy_predicted": pred_xy,
+        "sigma_yy": t["sigma_yy"], "sigma_yy_predicted": pred_yy,
+    })  # fmt: skip
+    above = out["y"] >= y_min
+
+    def residual(measured: str, predicted: str) -> float:
+        scale = np.abs(out.loc[above, predicted]).max()
+        if not above.any() or not scale > 0:
+            return math.nan
+        return float(np.abs(out.loc[above, measured] - out.loc[above, predicted]).max() / scale)
+
+    return MomentumBalance(
+        out, residual("sigma_xy", "sigma_xy_predicted"), residual("sigma_yy", "sigma_yy_predicted")
+    )

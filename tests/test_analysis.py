@@ -1,0 +1,152 @@
+"""Profiles from the package's own deck, the analyze CLI, and the exact disc fraction."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from lammps_heap import cli, engine, fits
+from lammps_heap.analysis import analyze_table
+from lammps_heap.config import load_config
+from lammps_heap.profiles import disc_fraction_snapshots, read_ave_chunk
+
+from .conftest import TINY
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("analysis") / "run"
+    config = load_config(TINY, ["steady.mode=fixed", "protocol.average_steps=40000"])
+    summary = engine.run_point(config, out, quiet=True, reporters=[])
+    assert summary["status"] == "done"
+    return config, out
+
+
+def test_disc_fraction_of_one_disc_is_exact():
+    # A disc of radius 0.5 centred at y = 1 in a cell of length 2, bins [0.5, 1) and [1, 1.5):
+    # each half of the disc (pi/8) falls in one bin of area 2 * 0.5.
+    frame = pd.DataFrame({"y": [1.0], "radius": [0.5]})
+    phi = disc_fraction_snapshots([frame], 2.0, np.array([0.0, 0.5, 1.0, 1.5, 2.0]))
+    np.testing.assert_allclose(phi[0], [0, math.pi / 8, math.pi / 8, 0], atol=1e-12)
+    # Off-centre: the segment below y = 0.75 of that disc is r^2 (u sqrt(1-u^2) + asin u + pi/2)
+    u = -0.5
+    seg = 0.25 * (u * math.sqrt(1 - u * u) + math.asin(u) + math.pi / 2)
+    phi = disc_fraction_snapshots([frame], 1.0, np.array([0.0, 0.75]))
+    assert phi[0, 0] == pytest.approx(seg / 0.75)
+
+
+@pytest.mark.lammps
+def test_reads_the_decks_ave_chunk_file_by_its_header(tiny_run):
+    config, out = tiny_run
+    chunks = read_ave_chunk(out / "profiles.dat")
+    assert {
+        "step",
+        "Chunk",
+        "Coord1",
+        "Ncount",
+        "density/mass",
+        "v_mvx",
+        "c_virial[4]",
+        "v_wall_fn",
+    } <= set(chunks.columns)
+    n_blocks = chunks["step"].nunique()
+    assert n_blocks == (config.protocol.transient_steps + config.protocol.average_steps) // 2000
+    # every block counts every grain below the profile top
+    totals = chunks.groupby("step")["Ncount"].sum()
+    assert (totals <= config.grains.count + 1e-9).all() and (totals > 0.9 * 80).all()
+
+
+@pytest.mark.lammps
+def test_run_directory_analysis_text_and_json(tiny_run, capsys):
+    _, out = tiny_run
+    assert cli.main(["analyze", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "averaging window: steps (180000, 220000], 20 blocks" in text
+    assert "phi0" in text and "lambda" in text
+    assert cli.main(["analyze", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    for key in ("phi0", "y0", "l_nu", "h", "lambda"):
+        assert set(doc[key]) >= {"value", "stderr"}
+    assert "creep_window" in doc
+    assert doc["phi_column"] == "phi_disc" and doc["n_snapshots"] == 8
+    table = pd.read_csv(out / "profiles.csv")
+    assert {
+        "y",
+        "phi_disc",
+        "phi_disc_err",
+        "phi_3d",
+        "vx",
+        "vx_err",
+        "pressure",
+        "tau",
+        "mu",
+        "inertial_number",
+        "mu_wall_eff",
+        "sigma_yy_predicted",
+    } <= set(table.columns)
+    assert json.loads((out / "analysis.json").read_text())["window"] == [180000, 220000]
+    # Mass conservation: the mass density integrates to the mass of the grains below the top.
+    mass = table["mass_density"].sum() * 0.5 * 10.0 * load_config(TINY).geometry.gap
+    assert mass == pytest.approx(80.0, rel=0.02)
+    # Bulk disc fraction is the paper's 2D number (0.8-0.9), the slab's 3D one about half.
+    bulk = table[(table["y"] > 2) & (table["y"] < 4)]
+    assert 0.75 < bulk["phi_disc"].mean() < 0.95
+    assert 0.35 < bulk["phi_3d"].mean() < 0.6
+
+
+def _synthetic_table(rng) -> pd.DataFrame:
+    y = np.arange(0.25, 40, 0.5)
+    phi = fits.tanh_profile(y, 0.85, 32.0, 1.5) + rng.normal(0, 0.01, len(y))
+    v = np.where(y < 25, 1e-6 * np.exp(y / 2.5), 1e-6 * np.exp(10.0) + 0.3 * (y - 25))
+    err = 0.1 * v
+    return pd.DataFrame(
+        {"y": y, "phi": phi, "phi_err": 0.01, "vx": v + rng.normal(0, err), "vx_err": err}
+    )
+
+
+def test_analyze_a_csv_table(tmp_path, capsys):
+    path = tmp_path / "profile.csv"
+    _synthetic_table(np.random.default_rng(0)).to_csv(path, index=False)
+    assert cli.main(["analyze", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert abs(doc["l_nu"]["value"] - 1.5) < 4 * doc["l_nu"]["stderr"]
+    assert abs(doc["h"]["value"] - 3.0) < 4 * doc["h"]["stderr"]
+    assert abs(doc["lambda"]["value"] - 2.5) < 4 * doc["lambda"]["stderr"]
+    lo, hi = doc["creep_window"]
+    assert fits.BED_LAYERS <= lo < hi < 25
+    assert cli.main(["analyze", str(path)]) == 0
+    assert "lambda (creep length)" in capsys.readouterr().out
+
+
+def test_cannot_fit_says_why_in_table_and_json(tmp_path, capsys):
+    y = np.arange(0.25, 20, 0.5)
+    path = tmp_path / "flat.csv"
+    pd.DataFrame({"y": y, "phi": 0.85, "vx": 1.0 + y}).to_csv(path, index=False)
+    assert cli.main(["analyze", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["l_nu"]["value"] is None and "flat profile" in doc["l_nu"]["reason"]
+    assert doc["lambda"]["value"] is None and "no creep zone" in doc["lambda"]["reason"]
+    assert cli.main(["analyze", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "cannot fit: flat profile" in text and "cannot fit: no creep zone" in text
+
+
+def test_bad_inputs_exit_2(tmp_path, capsys):
+    assert cli.main(["analyze", str(tmp_path / "nothing")]) == 2
+    assert "no such run directory or CSV file" in capsys.readouterr().err
+    path = tmp_path / "t.csv"
+    pd.DataFrame({"depth": [1, 2]}).to_csv(path, index=False)
+    assert cli.main(["analyze", str(path)]) == 2
+    assert "needs columns y, phi, vx" in capsys.readouterr().err
+    assert cli.main(["analyze", str(tmp_path)]) == 2
+    assert "not a run directory" in capsys.readouterr().err
+
+
+def test_creep_window_override_reaches_the_fit():
+    table = _synthetic_table(np.random.default_rng(1))
+    result = analyze_table(table, creep_window=(4.0, 12.0))
+    assert result.creep.window == (4.0, 12.0)

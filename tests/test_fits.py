@@ -1,0 +1,163 @@
+"""Fits on synthetic data with known answers: recovery within the reported errors at the
+expected rate (coverage over many seeds), and every 'cannot fit' case."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lammps_heap import fits
+from lammps_heap.profiles import mean_and_error
+
+N_SEEDS = 200
+
+
+def _coverage(estimates: list[fits.Estimate], truth: float) -> float:
+    return float(np.mean([abs(e.value - truth) <= e.stderr for e in estimates]))
+
+
+def _tanh_case(rng, phi0=0.84, y0=30.0, l_nu=2.5, noise=0.01):
+    y = np.arange(0.25, 45, 0.5)
+    phi = fits.tanh_profile(y, phi0, y0, l_nu) + rng.normal(0, noise, len(y))
+    return y, phi, np.full(len(y), noise)
+
+
+def test_tanh_recovers_its_parameters_with_honest_errors():
+    results = [
+        fits.fit_solid_fraction(*_tanh_case(np.random.default_rng(s))) for s in range(N_SEEDS)
+    ]
+    assert all(r.ok for r in results)
+    for name, truth in (("phi0", 0.84), ("y0", 30.0), ("l_nu", 2.5), ("h", 5.0)):
+        cov = _coverage([r[name] for r in results], truth)
+        assert 0.58 <= cov <= 0.78, (name, cov)  # 1-sigma coverage is 68%
+    chi2 = np.mean([r.chi2_reduced for r in results])
+    assert 0.85 < chi2 < 1.15
+
+
+def _creep_case(rng, lam=2.5, v_floor=1e-6, y_c=25.0, slope=0.3, y_surface=32.0, rel=0.1):
+    """Exponential creep below y_c, a linear dense flow above it, noise of 10% in each bin
+    (the creep spans four decades: 1e-6 to 2e-2)."""
+    y = np.arange(0.25, 40, 0.5)
+    v = np.where(
+        y < y_c, v_floor * np.exp(y / lam), v_floor * np.exp(y_c / lam) + slope * (y - y_c)
+    )
+    err = rel * v
+    return y, v + rng.normal(0, err), err, y_surface
+
+
+def test_creep_recovers_lambda_over_four_decades():
+    results = []
+    for s in range(N_SEEDS):
+        y, v, err, ys = _creep_case(np.random.default_rng(s))
+        results.append(fits.fit_creep(y, v, err, y_surface=ys))
+    assert all(r.ok for r in results)
+    windows = {r.window for r in results}
+    assert all(lo >= fits.BED_LAYERS and hi < 25.0 for lo, hi in windows)
+    cov = _coverage([r["lambda"] for r in results], 2.5)
+    assert 0.58 <= cov <= 0.78, cov
+    # The fit does not depend on y_ref: v0 is the velocity at the window's lower end.
+    r = results[0]
+    assert r["v0"].value == pytest.approx(1e-6 * np.exp(r.window[0] / 2.5), rel=0.1)
+
+
+def test_creep_window_can_be_overridden():
+    y, v, err, _ = _creep_case(np.random.default_rng(0))
+    r = fits.fit_creep(y, v, err, window=(5.0, 15.0))
+    assert r.ok and r.window == (5.0, 15.0) and r.n_points == 20
+    assert abs(r["lambda"].value - 2.5) < 4 * r["lambda"].stderr
+
+
+def test_creep_without_errors_uses_the_scatter():
+    rng = np.random.default_rng(5)
+    y = np.arange(2, 20, 0.5)
+    v = 1e-5 * np.exp(y / 3.0) * np.exp(rng.normal(0, 0.05, len(y)))
+    r = fits.fit_creep(y, v, None, window=(2, 19.5))
+    assert r.ok and abs(r["lambda"].value - 3.0) < 4 * r["lambda"].stderr
+
+
+def test_mu_of_i_recovers_jop_parameters():
+    mu_s, mu_2, i0 = np.tan(np.radians(20.9)), np.tan(np.radians(32.76)), 0.279
+    results = []
+    for s in range(N_SEEDS):
+        rng = np.random.default_rng(s)
+        i = np.logspace(-3, 0, 30)
+        err = np.full(len(i), 0.005)
+        mu = fits.mu_of_i(i, mu_s, mu_2, i0) + rng.normal(0, err)
+        results.append(fits.fit_mu_of_i(i, mu, err))
+    assert all(r.ok for r in results)
+    for name, truth in (("mu_s", mu_s), ("mu_2", mu_2), ("I0", i0)):
+        cov = _coverage([r[name] for r in results], truth)
+        assert 0.55 <= cov <= 0.80, (name, cov)
+
+
+def test_line_recovers_slope_and_intercept():
+    results = []
+    for s in range(N_SEEDS):
+        rng = np.random.default_rng(s)
+        x = np.linspace(0.6, 1.5, 8)
+        err = np.full(8, 0.2)
+        results.append(fits.fit_line(x, 4.0 * x - 1.0 + rng.normal(0, err), err))
+    assert 0.58 <= _coverage([r["slope"] for r in results], 4.0) <= 0.78
+    assert 0.58 <= _coverage([r["intercept"] for r in results], -1.0) <= 0.78
+
+
+def test_error_bars_of_a_correlated_series_match_the_known_answer():
+    # AR(1) x_t = phi x_{t-1} + e_t: var(x) = s^2/(1 - phi^2), statistical inefficiency
+    # g = (1 + phi)/(1 - phi), so the error of the mean of n samples is sqrt(g var / n).
+    phi, n, reps = 0.8, 2000, 60
+    rng = np.random.default_rng(11)
+    samples = np.empty((n, reps))
+    samples[0] = rng.normal(0, 1 / np.sqrt(1 - phi**2), reps)
+    for t in range(1, n):
+        samples[t] = phi * samples[t - 1] + rng.normal(0, 1, reps)
+    means, errs = mean_and_error(samples)
+    exact = np.sqrt((1 + phi) / (1 - phi) / (1 - phi**2) / n)
+    assert np.median(errs) == pytest.approx(exact, rel=0.15)
+    assert np.std(means) == pytest.approx(exact, rel=0.25)
+    # Ignoring the correlation would be three times too small.
+    assert np.median(samples.std(axis=0, ddof=1) / np.sqrt(n)) < exact / 2.5
+
+
+# ------------------------------------------------------------------ cannot fit
+def test_flat_profile_cannot_be_fitted():
+    y = np.arange(0.25, 30, 0.5)
+    r = fits.fit_solid_fraction(y, np.full(len(y), 0.85), np.full(len(y), 0.01))
+    assert not r.ok and "flat profile" in r.reason
+    assert r.to_dict() == {
+        "ok": False,
+        "n_points": r.n_points,
+        "window": r.window,
+        "reason": r.reason,
+    }
+
+
+def test_too_few_points_cannot_be_fitted():
+    r = fits.fit_solid_fraction(np.array([2.0, 3.0]), np.array([0.8, 0.1]))
+    assert not r.ok and "too few points" in r.reason
+    assert not fits.fit_line([1, 2], [1, 2]).ok
+
+
+def test_no_creep_zone_is_reported():
+    y = np.arange(0.25, 20, 0.5)
+    v = 1.0 + 0.1 * y  # everything flows
+    r = fits.fit_creep(y, v, 0.01 * v, y_surface=18.0)
+    assert not r.ok and "no creep zone" in r.reason
+    # Noise only: V_x never rises above three standard errors.
+    rng = np.random.default_rng(0)
+    noise = rng.normal(0, 1e-4, len(y))
+    r = fits.fit_creep(y, noise, np.full(len(y), 1e-4))
+    assert not r.ok
+
+
+def test_mu_of_i_needs_a_range_of_i():
+    i = np.linspace(0.10, 0.12, 10)
+    r = fits.fit_mu_of_i(i, 0.4 + 0 * i, np.full(10, 0.01))
+    assert not r.ok and "factor 3" in r.reason
+
+
+def test_flowing_thickness_rule():
+    y = np.arange(0.25, 40, 0.5)
+    v = np.where(y < 25, 1e-4, 0.3 * (y - 25) + 1e-4)
+    r = fits.flowing_thickness(y, v, y_surface=32.0)
+    # V_x(32) = 2.1; it falls below 0.21 at y < 25.7
+    assert r.ok and r["y_c"].value == 25.25 and r["h_v"].value == pytest.approx(6.75)
