@@ -55,6 +55,7 @@ class FitResult:
     n_points: int = 0
     chi2_reduced: float = math.nan
     reason: str = ""
+    covariance: tuple[tuple[float, ...], ...] | None = None  # of the fitted parameters, in order
 
     def __getitem__(self, key: str) -> Estimate:
         return self.params[key]
@@ -98,6 +99,12 @@ def _curve_fit(name, model, x, y, err, p0, bounds, names, window) -> FitResult:
     except (RuntimeError, ValueError) as exc:
         return _failed(name, f"the fit did not converge ({exc})", len(x), window)
     perr = np.sqrt(np.diag(pcov))
+    lo, hi = np.broadcast_to(bounds[0], popt.shape), np.broadcast_to(bounds[1], popt.shape)
+    pinned = [n for n, v, a, b in zip(names, popt, lo, hi, strict=True)
+              if np.isclose(v, a, rtol=1e-6, atol=1e-9) or np.isclose(v, b, rtol=1e-6, atol=1e-9)]
+    if pinned:
+        return _failed(name, f"not constrained by these points: {', '.join(pinned)} ran to "
+                       "the edge of its allowed range", len(x), window)  # fmt: skip
     if not np.all(np.isfinite(perr)):
         return _failed(name, "the fit is degenerate (infinite parameter errors)", len(x), window)
     resid = (y - model(x, *popt)) / (sigma if sigma is not None else 1.0)
@@ -106,7 +113,8 @@ def _curve_fit(name, model, x, y, err, p0, bounds, names, window) -> FitResult:
     if sigma is None:
         chi2 = math.nan
     params = {n: Estimate(float(v), float(e)) for n, v, e in zip(names, popt, perr, strict=True)}
-    return FitResult(name, True, params, window, len(x), chi2)
+    cov = tuple(tuple(float(c) for c in row) for row in pcov)
+    return FitResult(name, True, params, window, len(x), chi2, covariance=cov)
 
 
 # ------------------------------------------------------------------ solid fraction
@@ -288,11 +296,20 @@ def fit_mu_of_i(
     if np.ptp(np.log(i)) < math.log(3):
         return _failed("mu_of_i", "I spans less than a factor 3: mu(I) is not constrained",
                        len(i), window)  # fmt: skip
-    return _curve_fit(
-        "mu_of_i", mu_of_i, i, m, err,
-        p0=(float(m.min()), float(m.max()) + 0.05, float(np.median(i))),
-        bounds=([0, 0, 1e-6], [5, 10, 1e3]), names=("mu_s", "mu_2", "I0"), window=window,
+    # Fit mu_s, dmu = mu_2 - mu_s >= 0 and I0: mu(I) may not decrease with I.
+    result = _curve_fit(
+        "mu_of_i", lambda x, ms, dm, i0: mu_of_i(x, ms, ms + dm, i0), i, m, err,
+        p0=(float(m.min()), max(0.05, float(np.ptp(m))), float(np.median(i))),
+        bounds=([0, 0, 1e-6], [5, 10, 1e3]), names=("mu_s", "dmu", "I0"), window=window,
     )  # fmt: skip
+    if result.ok:
+        c = result.covariance
+        dmu = result.params.pop("dmu")
+        mu_s = result["mu_s"]
+        result.params["mu_2"] = Estimate(
+            mu_s.value + dmu.value, math.sqrt(max(0.0, c[0][0] + c[1][1] + 2 * c[0][1]))
+        )
+    return result
 
 
 def dense_flow_mask(

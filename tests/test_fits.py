@@ -161,3 +161,9 @@ def test_flowing_thickness_rule():
     r = fits.flowing_thickness(y, v, y_surface=32.0)
     # V_x(32) = 2.1; it falls below 0.21 at y < 25.7
     assert r.ok and r["y_c"].value == 25.25 and r["h_v"].value == pytest.approx(6.75)
+
+
+def test_mu_of_i_that_decreases_is_not_constrained():
+    i = np.logspace(-3, 0, 20)
+    r = fits.fit_mu_of_i(i, 0.6 - 0.1 * np.log10(i), np.full(20, 0.01))
+    assert not r.ok and "not constrained" in r.reason
