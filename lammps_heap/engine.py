@@ -492,7 +492,7 @@ def _lammps_version() -> str:
 KNOWN_FILES = (
     rundir.SUMMARY, rundir.STATE, rundir.CONFIG, rundir.DECK, rundir.MONITOR, rundir.STEADY,
     rundir.RUN_LOG, "log.lammps", "profiles.dat", "series.dat", "grains.dump", "final.dump",
-    "final.restart", "restart.a.lmp", "restart.b.lmp",
+    "final.restart", "restart.a.lmp", "restart.b.lmp", "analysis.json", "profiles.csv",
 )  # fmt: skip
 
 
