@@ -110,7 +110,11 @@ BAD_INPUTS = [
         "protocol.average_steps",
         "multiple of protocol.block_steps",
     ),
-    (["protocol.block_steps=50050"], "protocol.block_steps", "multiple of protocol.sample_every"),
+    (["protocol.sample_every=300"], "protocol.block_steps", "multiple of protocol.sample_every"),
+    (["protocol.block_steps=55000"], "protocol.block_steps", "multiple of protocol.thermo_every"),
+    (["protocol.restart_every=60000"], "protocol.restart_every", "multiple of protocol.block_steps"),
+    (["steady.mode=sometimes"], "steady.mode", "must be one of detect, fixed"),
+    (["steady.max_transient_steps=100000"], "steady.max_transient_steps", "must be >="),
     (["protocol.lattice_spacing=1.1"], "protocol.lattice_spacing", "must not overlap"),
     (["grains.count=100", "grains.pile_height=10"], "grains.pile_height", "not both"),
 ]

@@ -150,7 +150,7 @@ def test_explain_prints_contact_table(capsys):
 
 
 def test_planned_subcommands_say_so_and_exit_2(capsys):
-    for name in ("analyze", "sweep", "crosscheck", "plot"):
+    for name in ("sweep", "crosscheck", "plot"):
         assert cli.main([name]) == 2
         assert "not built yet" in capsys.readouterr().err
 
