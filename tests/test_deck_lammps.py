@@ -101,9 +101,8 @@ def test_profile_file_has_one_block_per_block_steps(tiny_run):
         assert name in header
     blocks = [line for line in text[3:] if not line.startswith(" ")]
     pr = config.protocol
-    assert len(blocks) == pr.average_steps // pr.block_steps
+    # From the tilt on: the transient's blocks, then the averaging window's.
+    assert len(blocks) == (pr.transient_steps + pr.average_steps) // pr.block_steps
     steps = [int(b.split()[0]) for b in blocks]
-    start = pr.settle_steps + pr.transient_steps
-    assert steps == list(
-        range(start + pr.block_steps, start + pr.average_steps + 1, pr.block_steps)
-    )
+    end = pr.settle_steps + pr.transient_steps + pr.average_steps
+    assert steps == list(range(pr.settle_steps + pr.block_steps, end + 1, pr.block_steps))
