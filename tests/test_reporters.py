@@ -1,0 +1,36 @@
+"""Reporters: the progress bar shows stage, steps and rate; the run log one line per event."""
+
+from __future__ import annotations
+
+import io
+
+from lammps_heap.reporters import ProgressBar, RunLog, default_reporters
+
+
+def test_progress_bar_shows_stage_steps_time_and_flow():
+    stream = io.StringIO()
+    bar = ProgressBar(stream)
+    bar.stage_started("flow", 1000, 5000, 7e-5)
+    monitor = {"ke_mobile": 12.5, "flow_rate": 3.1, "n_wall_lo": 4, "n_wall_hi": 5}
+    for step in (2000, 3000, 5000):
+        bar.advanced(step, monitor)
+    bar.stage_finished("flow", 5000)
+    text = stream.getvalue()
+    assert "flow" in text and "4.00k/4.00k" in text and "step/s" in text
+    assert "KE=12.5" in text and "walls=4/5" in text and "t=0.3" in text
+
+
+def test_run_log_appends_timestamped_lines(tmp_path):
+    log = RunLog(tmp_path)
+    log.stage_started("settle", 0, 400000, 7e-5)
+    log.message("status done: finished")
+    lines = (tmp_path / "run.log").read_text().splitlines()
+    assert lines[0].endswith("stage settle: from step 0, at most to 400000")
+    assert lines[1].endswith("status done: finished")
+
+
+def test_quiet_or_no_terminal_means_no_bar(tmp_path):
+    assert [type(r) for r in default_reporters(tmp_path, quiet=True)] == [RunLog]
+    # pytest's captured stderr is not a terminal
+    assert [type(r) for r in default_reporters(tmp_path, quiet=False)] == [RunLog]
+    assert default_reporters(tmp_path, quiet=False, rank=1) == []
