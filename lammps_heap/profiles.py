@@ -295,3 +295,26 @@ def momentum_balance(profiles: Profiles, cell: Cell, y_min: float) -> MomentumBa
     return MomentumBalance(
         out, residual("sigma_xy", "sigma_xy_predicted"), residual("sigma_yy", "sigma_yy_predicted")
     )
+
+
+def combine_replicas(tables: list[pd.DataFrame]) -> pd.DataFrame:
+    """Independent replicas of one point (same parameters, other seeds) on the same bins:
+    the mean over replicas, with error sqrt(sum se_i^2) / n (independent estimates).
+
+    Columns without an ``_err`` partner (``y``) must agree and are kept as they are.
+    """
+    if not tables:
+        raise ValueError("no replicas to combine")
+    first = tables[0]
+    for other in tables[1:]:
+        if len(other) != len(first) or not np.allclose(other["y"], first["y"]):
+            raise ValueError("replicas must share their bins (same y column)")
+    out = first.copy()
+    n = len(tables)
+    for name in first.columns:
+        err = f"{name}_err"
+        if name.endswith("_err") or err not in first.columns:
+            continue
+        out[name] = np.mean([t[name].to_numpy() for t in tables], axis=0)
+        out[err] = np.sqrt(np.sum([np.square(t[err].to_numpy()) for t in tables], axis=0)) / n
+    return out

@@ -4,6 +4,7 @@ expected rate (coverage over many seeds), and every 'cannot fit' case."""
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from lammps_heap import fits
@@ -167,3 +168,17 @@ def test_mu_of_i_that_decreases_is_not_constrained():
     i = np.logspace(-3, 0, 20)
     r = fits.fit_mu_of_i(i, 0.6 - 0.1 * np.log10(i), np.full(20, 0.01))
     assert not r.ok and "not constrained" in r.reason
+
+
+def test_independent_replicas_combine_as_such():
+    from lammps_heap.profiles import combine_replicas
+
+    rng = np.random.default_rng(4)
+    truth, se = 2.0, 0.3
+    tables = [pd.DataFrame({"y": [0.25, 0.75], "vx": truth + rng.normal(0, se, 2),
+                            "vx_err": [se, se]}) for _ in range(400)]
+    both = combine_replicas(tables)
+    assert both["vx_err"].tolist() == pytest.approx([se / 20, se / 20])
+    assert abs(both["vx"] - truth).max() < 4 * se / 20
+    with pytest.raises(ValueError, match="share their bins"):
+        combine_replicas([tables[0], tables[1].assign(y=[0.3, 0.8])])
