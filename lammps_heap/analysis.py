@@ -84,9 +84,15 @@ class Analysis:
         }
         out["phi_column"] = self.phi_column
         if self.balance is not None:
+            b = self.balance
             out["momentum_balance"] = {
-                "residual_xy": _num(self.balance.residual_xy),
-                "residual_yy": _num(self.balance.residual_yy),
+                "residual_xy": _num(b.residual_xy),
+                "residual_yy": _num(b.residual_yy),
+                "mean_ratio_xy": _num(b.mean_ratio_xy),
+                "mean_ratio_yy": _num(b.mean_ratio_yy),
+                "wall_share_x": _num(b.wall_share_x),
+                "wall_share_y": _num(b.wall_share_y),
+                "smooth": b.smooth,
             }
         out["window"] = list(self.window) if self.window else None
         out["n_blocks"], out["n_snapshots"] = self.n_blocks, self.n_snapshots
@@ -200,8 +206,8 @@ def analyze_run_dir(
             "(layering shows in bins narrower than d)"
         )
     phi_fit, flowing, creep, mu_fit = fit_profiles(profiles.table, phi_column, creep_window)
-    bed_top = fits.BED_LAYERS
-    balance = momentum_balance(profiles, cell, y_min=bed_top)
+    y_surface = phi_fit["y0"].value if phi_fit.ok else None
+    balance = momentum_balance(profiles, cell, y_min=fits.BED_LAYERS, y_max=y_surface)
     return Analysis(
         source=str(run_dir), profiles=profiles.table, phi_column=phi_column,
         solid_fraction=phi_fit, flowing=flowing, creep=creep, mu_of_i=mu_fit,
@@ -253,9 +259,14 @@ def format_report(analysis: Analysis) -> str:
     lines += [row("mu_s", "mu_s"), row("mu_2", "mu_2"), row("I0", "I0")]
     if "momentum_balance" in d:
         mb = d["momentum_balance"]
-        lines.append(
+        lines += [
+            f"  {'momentum balance: measured/predicted':34s} tau {mb['mean_ratio_xy']:.3f}, "
+            f"P {mb['mean_ratio_yy']:.3f} (means from the bed layers to y0)",
             f"  {'momentum balance residual':34s} xy {mb['residual_xy']:.3g}, "
-            f"yy {mb['residual_yy']:.3g} (max |measured - predicted| / max |predicted|)"
-        )
+            f"yy {mb['residual_yy']:.3g} (max |measured - predicted|, both averaged over "
+            f"{mb['smooth']:g} d, / max |predicted|)",
+            f"  {'sidewalls carry':34s} {mb['wall_share_x']:.1%} of the weight along x, "
+            f"{mb['wall_share_y']:.1%} along y",
+        ]
     lines += [f"note: {n}" for n in analysis.notes]
     return "\n".join(lines) + "\n"

@@ -256,44 +256,75 @@ class MomentumBalance:
 
     sigma_xy(y) = integral from y to the top of (rho g_x + f_wall,x) dy'
     sigma_yy(y) = integral from y to the top of (rho g_y + f_wall,y) dy'  (g_y < 0)
-    (steady, fully developed flow; f_wall the sidewall force per volume). ``residual_*``
-    is the largest |measured - predicted| over the bins above the bed, in units of the
-    largest |predicted|.
+    (steady, fully developed flow; f_wall the sidewall force per volume).
+
+    residual_*: the largest |measured - predicted| between y_min and the free surface,
+        both averaged over ``smooth`` d (per-grain binning of the virial layers the stress
+        on the grain scale, as it does phi), in units of the largest |predicted|.
+    mean_ratio_*: mean measured / mean predicted over the same range (1 when stresses and
+        walls are all accounted for).
+    wall_share_x, wall_share_y: the fraction of the weight's x and y components that the
+        sidewalls carry: -int f_wall,x / int rho g_x and int f_wall,y / int rho |g_y|.
     """
 
     table: pd.DataFrame
     residual_xy: float
     residual_yy: float
+    mean_ratio_xy: float
+    mean_ratio_yy: float
+    wall_share_x: float
+    wall_share_y: float
+    smooth: float
 
 
-def momentum_balance(profiles: Profiles, cell: Cell, y_min: float) -> MomentumBalance:
-    """Compare the measured sigma_xy, sigma_yy with the momentum balance above ``y_min``."""
+def momentum_balance(
+    profiles: Profiles, cell: Cell, y_min: float, y_max: float | None = None, smooth: float = 2.0
+) -> MomentumBalance:
+    """Compare the measured sigma_xy, sigma_yy with the momentum balance in [y_min, y_max]
+    (y_max: the top of the profile by default; pass the free surface y0)."""
     t = profiles.table
     dy = cell.bin_width
     gx, gy = cell.gravity
 
     def from_top(density: np.ndarray) -> np.ndarray:
-        # integral from the top of each bin's upper edge, plus half the bin itself
-        cumulative = np.cumsum(density[::-1])[::-1] * dy
-        return cumulative - 0.5 * density * dy
+        # integral from the top to each bin's centre
+        return np.cumsum(density[::-1])[::-1] * dy - 0.5 * density * dy
 
     rho = t["mass_density"].to_numpy()
-    pred_xy = from_top(rho * gx + t["wall_fx"].to_numpy())
-    pred_yy = from_top(rho * gy + t["wall_fy"].to_numpy())
+    fx, fy = t["wall_fx"].to_numpy(), t["wall_fy"].to_numpy()
     out = pd.DataFrame({
-        "y": t["y"], "sigma_xy": t["sigma_xy"], "sigma_xy_predicted": pred_xy,
-        "sigma_yy": t["sigma_yy"], "sigma_yy_predicted": pred_yy,
+        "y": t["y"], "sigma_xy": t["sigma_xy"], "sigma_xy_predicted": from_top(rho * gx + fx),
+        "sigma_yy": t["sigma_yy"], "sigma_yy_predicted": from_top(rho * gy + fy),
     })  # fmt: skip
-    above = out["y"] >= y_min
+    y = out["y"].to_numpy()
+    inside = (y >= y_min) & (y <= (y_max if y_max is not None else y.max()))
+    width = max(1, round(smooth / dy))
+    kernel = np.ones(width) / width
 
-    def residual(measured: str, predicted: str) -> float:
-        scale = np.abs(out.loc[above, predicted]).max()
-        if not above.any() or not scale > 0:
+    def smoothed(name: str) -> np.ndarray:
+        return np.convolve(out[name].to_numpy(), kernel, mode="same")
+
+    def residual(comp: str) -> float:
+        pred = out[f"{comp}_predicted"].to_numpy()[inside]
+        if not inside.any() or not np.abs(pred).max() > 0:
             return math.nan
-        return float(np.abs(out.loc[above, measured] - out.loc[above, predicted]).max() / scale)
+        diff = (smoothed(comp) - smoothed(f"{comp}_predicted"))[inside]
+        return float(np.abs(diff).max() / np.abs(pred).max())
 
+    def ratio(comp: str) -> float:
+        pred = out[f"{comp}_predicted"].to_numpy()[inside].mean()
+        return float(out[comp].to_numpy()[inside].mean() / pred) if pred else math.nan
+
+    weight_x, weight_y = rho.sum() * dy * gx, rho.sum() * dy * abs(gy)
     return MomentumBalance(
-        out, residual("sigma_xy", "sigma_xy_predicted"), residual("sigma_yy", "sigma_yy_predicted")
+        table=out,
+        residual_xy=residual("sigma_xy"),
+        residual_yy=residual("sigma_yy"),
+        mean_ratio_xy=ratio("sigma_xy"),
+        mean_ratio_yy=ratio("sigma_yy"),
+        wall_share_x=float(-fx.sum() * dy / weight_x) if weight_x else math.nan,
+        wall_share_y=float(fy.sum() * dy / weight_y) if weight_y else math.nan,
+        smooth=smooth,
     )
 
 

@@ -89,6 +89,11 @@ def test_run_directory_analysis_text_and_json(tiny_run, capsys):
         "sigma_yy_predicted",
     } <= set(table.columns)
     assert json.loads((out / "analysis.json").read_text())["window"] == [180000, 220000]
+    # Momentum balance: averaged over the pile, the stresses carry the weight minus what
+    # the sidewalls take, which is some but not all of it.
+    mb = doc["momentum_balance"]
+    assert abs(mb["mean_ratio_yy"] - 1) < 0.1 and abs(mb["mean_ratio_xy"] - 1) < 0.25
+    assert 0 < mb["wall_share_x"] < 1 and 0 < mb["wall_share_y"] < 1
     # Mass conservation: the mass density integrates to the mass of the grains below the top.
     mass = table["mass_density"].sum() * 0.5 * 10.0 * load_config(TINY).geometry.gap
     assert mass == pytest.approx(80.0, rel=0.02)
