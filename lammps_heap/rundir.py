@@ -32,10 +32,15 @@ BLOCK_FILES = {"series.dat": "ave_time", "profiles.dat": "ave_chunk", "grains.du
 OLD_SUFFIX = ".before-resume"
 
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
 def atomic_write_text(path: str | Path, text: str) -> Path:
     """Write ``text`` to ``path`` through a temporary file in the same directory."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give what open() would
     try:
         with os.fdopen(fd, "w") as handle:
             handle.write(text)

@@ -34,3 +34,16 @@ def test_quiet_or_no_terminal_means_no_bar(tmp_path):
     # pytest's captured stderr is not a terminal
     assert [type(r) for r in default_reporters(tmp_path, quiet=False)] == [RunLog]
     assert default_reporters(tmp_path, quiet=False, rank=1) == []
+
+
+def test_atomic_writes_have_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    from lammps_heap.rundir import atomic_write_text
+
+    path = atomic_write_text(tmp_path / "x.json", "{}")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
+    assert [p.name for p in tmp_path.iterdir()] == ["x.json"]  # no temporary left behind
