@@ -17,11 +17,7 @@ from pathlib import Path
 from lammps_heap import __version__
 from lammps_heap.errors import ConfigError, DeckError, LammpsHeapError, RunError
 
-PLANNED = {
-    "sweep": "parameter grids on every core or a Dask cluster, ending in the paper's figures",
-    "crosscheck": "the contact law against an independent in-house implementation",
-    "plot": "redraw a sweep's figures from its stored results",
-}
+PLANNED: dict[str, str] = {}
 
 
 def _add_config_args(parser: argparse.ArgumentParser) -> None:
@@ -143,6 +139,43 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from lammps_heap import sweep as sw
+
+    sweep = sw.load_sweep(args.sweep, args.overrides)
+    out = Path(args.out) if args.out else Path("runs") / Path(args.sweep).stem
+    report = sw.run_sweep(
+        sweep, out, workers=args.workers, scheduler=args.scheduler,
+        retry_failed=args.retry_failed, quiet=args.quiet,
+    )  # fmt: skip
+    counts = ", ".join(f"{n} {s}" for s, n in sorted(report.counts.items()))
+    print(f"lammps-heap: sweep {out}: {len(report.status)} points: {counts}", file=sys.stderr)
+    if report.interrupted:
+        print("lammps-heap: interrupted; run the same sweep again to resume", file=sys.stderr)
+    elif not args.quiet:
+        left = f" ({len(report.notes)} series left out: see notes.txt)" if report.notes else ""
+        print(f"lammps-heap: results in {out}/results.csv, figures in {out}/figures{left}",
+              file=sys.stderr)  # fmt: skip
+    return report.exit_code
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from lammps_heap import plots
+
+    written, notes = plots.plot_sweep(args.sweep_dir)
+    for path in written:
+        print(path)
+    for note in notes:
+        print(f"lammps-heap: figure note: {note}", file=sys.stderr)
+    return 0
+
+
+def cmd_crosscheck(args: argparse.Namespace) -> int:
+    from lammps_heap.crosscheck import main_table
+
+    return main_table(_load(args), as_json=args.json)
+
+
 def _planned(name: str) -> Callable[[argparse.Namespace], int]:
     def run(args: argparse.Namespace) -> int:
         print(f"lammps-heap: '{name}' is not built yet ({PLANNED[name]})", file=sys.stderr)
@@ -204,6 +237,56 @@ def build_parser() -> argparse.ArgumentParser:
         help="fit the creep zone over this y range instead of the rule's window",
     )
     analyze.set_defaults(func=cmd_analyze)
+
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a parameter grid on every core or a Dask cluster, then analyse and plot",
+        description="Run every point of SWEEP.toml not finished yet into SWEEP_DIR/points/"
+        "<hash>, then write results.csv, results_combined.csv, relations.csv and figures/. "
+        "Exit 0 every point finished (done/arrested/not_steady), 1 a point failed, 2 bad "
+        "input, 130 interrupted (run it again to resume).",
+    )
+    sweep.add_argument(
+        "sweep", metavar="SWEEP.toml", help="sweep file ([base], [axes], [[points]])"
+    )
+    sweep.add_argument(
+        "--out", metavar="SWEEP_DIR", help="sweep directory (default: runs/<file stem>)"
+    )
+    sweep.add_argument(
+        "--workers", type=int, default=None,
+        help="local worker processes, one single-rank LAMMPS each (default: every core)",
+    )  # fmt: skip
+    sweep.add_argument(
+        "--scheduler", metavar="ADDRESS",
+        help="run on an existing Dask scheduler (e.g. tcp://host:8786) instead",
+    )  # fmt: skip
+    sweep.add_argument(
+        "--retry-failed", action="store_true", help="rerun the points whose run failed"
+    )
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar or messages")
+    sweep.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+        help="override one setting of the base configuration (repeatable)",
+    )  # fmt: skip
+    sweep.set_defaults(func=cmd_sweep)
+
+    plot = sub.add_parser("plot", help="redraw a sweep's figures from its stored results")
+    plot.add_argument("sweep_dir", metavar="SWEEP_DIR")
+    plot.set_defaults(func=cmd_plot)
+
+    crosscheck = sub.add_parser(
+        "crosscheck",
+        help="the contact law in LAMMPS against an independent implementation and theory",
+        description="Run small impact, incline and packing scenes in LAMMPS (decks from the "
+        "same contact template as the heap) and in lammps_heap.reference, and compare both "
+        "with each other and with analytic answers. Prints one table row per check; exit 0 "
+        "if every row passes, 1 if any fails, 2 bad input.",
+    )
+    _add_config_args(crosscheck)
+    crosscheck.add_argument(
+        "--json", action="store_true", help="print the rows as a JSON list of objects"
+    )
+    crosscheck.set_defaults(func=cmd_crosscheck)
 
     for name, text in PLANNED.items():
         planned = sub.add_parser(name, help=f"{text} (not built yet)")

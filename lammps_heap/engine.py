@@ -204,7 +204,11 @@ class HeapRun:
             status, message, lammps_message = "failed", str(exc), exc.lammps_message
         except Exception as exc:  # LAMMPS raises a bare Exception carrying its ERROR line
             status, lammps_message = "failed", _lammps_error(exc, self.run_dir)
-            message = f"LAMMPS failed in stage {self.progress.stage}: {lammps_message}"
+            if lammps_message.startswith("ERROR"):
+                message = f"LAMMPS failed in stage {self.progress.stage}: {lammps_message}"
+            else:  # not LAMMPS: our own bug or environment; say so plainly
+                lammps_message = ""
+                message = f"stage {self.progress.stage}: {type(exc).__name__}: {exc}"
         finally:
             os.chdir(cwd)
         if status != "failed":

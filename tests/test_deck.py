@@ -150,9 +150,8 @@ def test_explain_prints_contact_table(capsys):
 
 
 def test_planned_subcommands_say_so_and_exit_2(capsys):
-    for name in ("sweep", "crosscheck", "plot"):
-        assert cli.main([name]) == 2
-        assert "not built yet" in capsys.readouterr().err
+    # Every planned subcommand is built now: none is left to answer "not built yet".
+    assert cli.PLANNED == {}
 
 
 def test_help_lists_every_subcommand(capsys):
