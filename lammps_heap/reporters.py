@@ -80,7 +80,8 @@ class RunLog(Reporter):
     """One timestamped line per event in RUN_DIR/run.log (appended, flushed at once)."""
 
     def __init__(self, run_dir: Path) -> None:
-        self.path = Path(run_dir) / rundir.RUN_LOG
+        # absolute: the engine works inside the run directory
+        self.path = Path(run_dir).resolve() / rundir.RUN_LOG
 
     def _write(self, text: str) -> None:
         stamp = time.strftime("%Y-%m-%d %H:%M:%S")

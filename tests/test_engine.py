@@ -114,6 +114,16 @@ def test_engine_run_matches_plain_lmp(tmp_path):
     assert (plain / "profiles.dat").read_bytes() == (out / "profiles.dat").read_bytes()
 
 
+def test_relative_run_directory(tmp_path):
+    # As in the README's quick start: --out relative to the current directory.
+    result = _run_cli(str(TINY), "--out", "runs/rel", "--set", "steady.mode=fixed", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    out = tmp_path / "runs" / "rel"
+    assert json.loads((out / "summary.json").read_text())["status"] == "done"
+    assert "status done" in (out / "run.log").read_text()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"]
+
+
 def test_refuses_a_finished_run_without_force(straight, tmp_path):
     result = _run_cli(str(RESUME), "--out", str(straight))
     assert result.returncode == 2
