@@ -1,8 +1,8 @@
 """Command line: ``python -m lammps_heap`` (also installed as ``lammps-heap``).
 
-Exit status: 0 success; 1 a run failed (LAMMPS's message is printed); 2 bad input or a
-subcommand that is not built yet; 3 a run ended without a steady flow (``arrested`` or
-``not_steady``); 130 a run was interrupted (resumable).
+Exit status: 0 success; 1 a run failed (LAMMPS's message is printed); 2 bad input; 3 a
+run ended without a steady flow (``arrested`` or ``not_steady``); 130 a run was
+interrupted (resumable).
 """
 
 from __future__ import annotations
@@ -11,13 +11,11 @@ import argparse
 import os
 import subprocess
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 from lammps_heap import __version__
 from lammps_heap.errors import ConfigError, DeckError, LammpsHeapError, RunError
-
-PLANNED: dict[str, str] = {}
 
 
 def _add_config_args(parser: argparse.ArgumentParser) -> None:
@@ -176,14 +174,6 @@ def cmd_crosscheck(args: argparse.Namespace) -> int:
     return main_table(_load(args), as_json=args.json)
 
 
-def _planned(name: str) -> Callable[[argparse.Namespace], int]:
-    def run(args: argparse.Namespace) -> int:
-        print(f"lammps-heap: '{name}' is not built yet ({PLANNED[name]})", file=sys.stderr)
-        return 2
-
-    return run
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="lammps-heap",
@@ -288,10 +278,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     crosscheck.set_defaults(func=cmd_crosscheck)
 
-    for name, text in PLANNED.items():
-        planned = sub.add_parser(name, help=f"{text} (not built yet)")
-        planned.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
-        planned.set_defaults(func=_planned(name))
     return parser
 
 

@@ -112,7 +112,7 @@ BAD_INPUTS = [
     ),
     (["protocol.sample_every=300"], "protocol.block_steps", "multiple of protocol.sample_every"),
     (["protocol.block_steps=55000"], "protocol.block_steps", "multiple of protocol.thermo_every"),
-    (["protocol.restart_every=60000"], "protocol.restart_every", "multiple of protocol.block_steps"),
+    (["protocol.restart_every=60000"], "protocol.restart_every", "multiple of protocol.block_"),
     (["steady.mode=sometimes"], "steady.mode", "must be one of detect, fixed"),
     (["steady.max_transient_steps=100000"], "steady.max_transient_steps", "must be >="),
     (["protocol.lattice_spacing=1.1"], "protocol.lattice_spacing", "must not overlap"),

@@ -149,11 +149,6 @@ def test_explain_prints_contact_table(capsys):
     assert re.search(r"grain 0.8d / grain 0.8d +0.5 +136.06 +9.3951e-04 +13.4", out)
 
 
-def test_planned_subcommands_say_so_and_exit_2(capsys):
-    # Every planned subcommand is built now: none is left to answer "not built yet".
-    assert cli.PLANNED == {}
-
-
 def test_help_lists_every_subcommand(capsys):
     with pytest.raises(SystemExit):
         cli.main(["--help"])

@@ -1,0 +1,952 @@
+"""Parameter sweeps: a grid of points, a hash-addressed store, Dask execution, results.
+
+A sweep file (TOML) holds a ``[base]`` run configuration (the schema of ``run``), an
+``[axes]`` table of dotted setting names -> lists of values (plus ``replicas = N``: N
+seeds, seed = base seed + replica index) and optionally a ``[[points]]`` list of tables
+of overrides. The points are the product of the ``[[points]]`` list (one empty point
+when there is none), the ``[axes]`` grid and the replicas. Every point's configuration is
+built and validated before anything runs.
+
+Store (after signac): SWEEP_DIR/points/<hash>/ is the run directory of one point, the
+hash being the first 12 hex digits of sha256 of the sorted JSON of its resolved
+configuration (``SimulationConfig.to_dict()``); point.json holds its axis values and
+SWEEP_DIR/index.json lists every point with its status. Each point runs in its own
+``python -m lammps_heap run`` process, submitted as a task to a Dask cluster (a
+LocalCluster on this machine's cores, or an existing scheduler), so a LAMMPS crash costs
+one point. Afterwards every finished point is analysed and the results gathered into
+results.csv / results.parquet, results_combined.csv (replicas combined) and
+relations.csv (l_nu vs tan theta, lambda vs h per friction pair; Camenen & Richard).
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import hashlib
+import itertools
+import json
+import logging
+import math
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import threading
+import time
+import tomllib
+import uuid
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lammps_heap import rundir
+from lammps_heap.config import (
+    ALTERNATIVE_KEYS,
+    SECTIONS,
+    SimulationConfig,
+    config_from_dict,
+    parse_override,
+    to_toml,
+)
+from lammps_heap.errors import ConfigError, LammpsHeapError
+
+REPLICAS = "replicas"
+SWEEP_TABLES = ("base", "axes", "points")
+POINTS_DIR = "points"
+INDEX = "index.json"
+POINT_JSON = "point.json"
+CHILD_LOG = "sweep-run.log"  # the run process's stdout and stderr, appended per attempt
+RESULTS_CSV = "results.csv"
+RESULTS_PARQUET = "results.parquet"
+COMBINED_CSV = "results_combined.csv"
+RELATIONS_CSV = "relations.csv"
+
+QUANTITIES = ("phi0", "y0", "l_nu", "h", "lambda", "mu_s", "mu_2", "I0")
+# Settings that every results row carries, whether swept or not.
+PARAMETERS = (
+    "protocol.theta", "material.mu_g", "material.mu_w", "geometry.gap", "protocol.seed",
+)  # fmt: skip
+THETA, SEED = "protocol.theta", "protocol.seed"
+FINISHED_OK = ("done", "arrested", "not_steady")
+STOP_GRACE_S = 300.0  # after Ctrl-C: how long running points get to checkpoint and stop
+POLL_S = 0.5
+
+
+# ---------------------------------------------------------------------------- the grid
+@dataclass(frozen=True)
+class SweepPoint:
+    """One parameter point: its axis values (dotted name -> value, in file order), its
+    replica index, its validated configuration and its hashes.
+
+    ``key`` = sha256(sorted JSON of config.to_dict())[:12] names its run directory;
+    ``group`` is the same hash without the seed: the replicas of a point share it.
+    """
+
+    index: int
+    values: tuple[tuple[str, Any], ...]
+    replica: int
+    config: SimulationConfig
+    key: str
+    group: str
+
+    @property
+    def values_dict(self) -> dict[str, Any]:
+        return dict(self.values)
+
+    @property
+    def label(self) -> str:
+        parts = [f"{k}={v}" for k, v in self.values]
+        return " ".join([*parts, f"replica={self.replica}"])
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep: the names that vary (in order) and every point."""
+
+    source: str
+    axes: tuple[str, ...]
+    replicas: int
+    points: tuple[SweepPoint, ...]
+
+
+def config_hash(config_dict: dict[str, Any]) -> str:
+    """First 12 hex digits of sha256 of the sorted JSON of a configuration dict."""
+    text = json.dumps(config_dict, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def _group_hash(config: SimulationConfig) -> str:
+    data = config.to_dict()
+    data["protocol"].pop("seed")
+    return config_hash(data)
+
+
+def known_settings() -> list[str]:
+    """Every dotted setting name a sweep may vary."""
+    names = [f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in fields(cls)]
+    return names + [f"{s}.{k}" for s, k in sorted(ALTERNATIVE_KEYS)]
+
+
+def _check_setting(name: str, where: str, value: Any) -> None:
+    known = known_settings()
+    if name not in known:
+        hint = difflib.get_close_matches(name, known, n=1)
+        rule = "unknown setting" + (f" (did you mean {hint[0]}?)" if hint else "")
+        raise ConfigError(f"{where}.{name}", value, rule)
+
+
+def _flatten(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """{"protocol": {"theta": [..]}} and {"protocol.theta": [..]} -> {"protocol.theta": [..]}
+    (TOML turns an unquoted dotted key into nested tables)."""
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def _apply(base: dict[str, Any], values: Sequence[tuple[str, Any]]) -> dict[str, Any]:
+    """A copy of the TOML-shaped ``base`` with ``section.key`` values set. Setting
+    grains.count drops grains.pile_height and vice versa (they are alternatives)."""
+    data = copy.deepcopy(base)
+    for name, value in values:
+        section, _, key = name.partition(".")
+        table = data.setdefault(section, {})
+        if not isinstance(table, dict):
+            raise ConfigError(f"base.{section}", table, "must be a table of settings")
+        if section == "grains" and key in ("count", "pile_height"):
+            table.pop("pile_height" if key == "count" else "count", None)
+        table[key] = value
+    return data
+
+
+def load_sweep(path: str | Path, overrides: Sequence[str] = ()) -> Sweep:
+    """Read and validate a sweep file; ``overrides`` (``section.key=value``) apply to the
+    base. Raises ConfigError naming the table, the point or the setting at fault."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError("SWEEP", str(path), "no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("SWEEP", str(path), f"is not valid TOML: {exc}") from None
+    return sweep_from_dict(data, overrides, source=str(path))
+
+
+def sweep_from_dict(
+    data: dict[str, Any], overrides: Sequence[str] = (), source: str = "sweep"
+) -> Sweep:
+    """Expand and validate a sweep given as a TOML-shaped dict (see the module doc)."""
+    for name in data:
+        if name not in SWEEP_TABLES:
+            hint = difflib.get_close_matches(name, SWEEP_TABLES, n=1)
+            rule = "unknown table; a sweep file has [base], [axes] and [[points]]"
+            raise ConfigError(name, "...", rule + (f" (did you mean {hint[0]}?)" if hint else ""))
+    base = data.get("base", {})
+    if not isinstance(base, dict):
+        raise ConfigError("base", base, "must be a table holding a run configuration")
+    base = copy.deepcopy(base)
+    for text in overrides:
+        section, key, value = parse_override(text)
+        base = _apply(base, [(f"{section}.{key}", value)])
+
+    axes_table = data.get("axes", {})
+    if not isinstance(axes_table, dict):
+        raise ConfigError("axes", axes_table, "must be a table of setting = [values]")
+    axes_table = dict(axes_table)
+    replicas = axes_table.pop(REPLICAS, 1)
+    if isinstance(replicas, bool) or not isinstance(replicas, int) or replicas < 1:
+        raise ConfigError("axes.replicas", replicas, "must be an integer >= 1 (seeds per point)")
+    axes = _flatten(axes_table)
+    for name, values in axes.items():
+        _check_setting(name, "axes", values)
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"axes.{name}", values, "must be a non-empty list of values")
+
+    explicit = data.get("points", [{}])
+    if not isinstance(explicit, list) or not all(isinstance(p, dict) for p in explicit):
+        raise ConfigError("points", explicit, "must be a list of tables ([[points]])")
+    explicit = [_flatten(p) for p in explicit] or [{}]
+    for n, point in enumerate(explicit, 1):
+        for name, value in point.items():
+            _check_setting(name, f"points[{n}]", value)
+            if isinstance(value, list | dict):
+                raise ConfigError(f"points[{n}].{name}", value, "must be a single value")
+            if name in axes:
+                raise ConfigError(
+                    f"points[{n}].{name}", value, "is also an axis: set it in one place only"
+                )
+
+    names: list[str] = []
+    for point in explicit:
+        names += [k for k in point if k not in names]
+    names += list(axes)
+    combos = [
+        [*point.items(), *zip(axes, grid, strict=True)]
+        for point in explicit
+        for grid in itertools.product(*axes.values())
+    ]
+    total = len(combos) * replicas
+    points: list[SweepPoint] = []
+    seen: dict[str, SweepPoint] = {}
+    for values, replica in itertools.product(combos, range(replicas)):
+        index = len(points)
+        label = " ".join([*(f"{k}={v}" for k, v in values), f"replica={replica}"])
+        try:
+            merged = _apply(base, values)
+            config = config_from_dict(merged)
+            if replica:
+                merged = _apply(merged, [(SEED, config.protocol.seed + replica)])
+                config = config_from_dict(merged)
+        except ConfigError as exc:
+            raise ConfigError(
+                exc.key, exc.value, f"{exc.rule} [sweep point {index + 1} of {total}: {label}]"
+            ) from None
+        key = config_hash(config.to_dict())
+        point = SweepPoint(index, tuple(values), replica, config, key, _group_hash(config))
+        if key in seen:
+            raise ConfigError(
+                "points", label,
+                f"is the same configuration as sweep point {seen[key].index + 1} "
+                f"({seen[key].label}): every point must differ",
+            )  # fmt: skip
+        seen[key] = point
+        points.append(point)
+    return Sweep(source=source, axes=tuple(names), replicas=replicas, points=tuple(points))
+
+
+# ---------------------------------------------------------------------------- the store
+def point_dir(out: Path, point: SweepPoint) -> Path:
+    return Path(out) / POINTS_DIR / point.key
+
+
+def stored_status(run_dir: Path) -> str:
+    """What a point's run directory holds: a finished status from summary.json,
+    ``interrupted`` (stopped or killed after it started), or ``pending``."""
+    summary = rundir.read_json(run_dir / rundir.SUMMARY) or {}
+    status = summary.get("status")
+    if status in rundir.STATUSES and status != "running":
+        return status
+    if (run_dir / rundir.STATE).exists() or (run_dir / "log.lammps").exists():
+        return "interrupted"
+    return "pending"
+
+
+def prepare_store(sweep: Sweep, out: Path) -> None:
+    """Make every point's directory: point.json (axis values) and, for a point not run
+    yet, its configuration (config.toml, which the engine rewrites with versions)."""
+    for point in sweep.points:
+        path = point_dir(out, point)
+        path.mkdir(parents=True, exist_ok=True)
+        doc = {
+            "hash": point.key,
+            "group": point.group,
+            "values": point.values_dict,
+            "replica": point.replica,
+            "seed": point.config.protocol.seed,
+            "sweep": sweep.source,
+        }
+        if rundir.read_json(path / POINT_JSON) != doc:
+            rundir.atomic_write_json(path / POINT_JSON, doc)
+        if not (path / rundir.CONFIG).exists():
+            rundir.atomic_write_text(path / rundir.CONFIG, to_toml(point.config))
+
+
+def write_index(sweep: Sweep, out: Path, status: dict[str, str], notes: dict[str, str]) -> None:
+    """SWEEP_DIR/index.json: every point with its hash, axis values and status."""
+    counts: dict[str, int] = {}
+    for point in sweep.points:
+        counts[status[point.key]] = counts.get(status[point.key], 0) + 1
+    doc = {
+        "sweep": sweep.source,
+        "axes": list(sweep.axes),
+        "replicas": sweep.replicas,
+        "updated": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "counts": counts,
+        "points": [
+            {
+                "hash": p.key,
+                "group": p.group,
+                "index": p.index,
+                "values": p.values_dict,
+                "replica": p.replica,
+                "status": status[p.key],
+                "message": notes.get(p.key, ""),
+                "dir": f"{POINTS_DIR}/{p.key}",
+            }
+            for p in sweep.points
+        ],
+    }
+    rundir.atomic_write_json(Path(out) / INDEX, doc)
+
+
+def read_index(out: Path) -> dict[str, Any]:
+    doc = rundir.read_json(Path(out) / INDEX)
+    if doc is None:
+        raise ConfigError("SWEEP_DIR", str(out), "holds no index.json (not a sweep directory)")
+    return doc
+
+
+@dataclass(frozen=True)
+class Job:
+    """A point to run: ``resume`` continues its checkpoint, else a fresh run."""
+
+    point: SweepPoint
+    run_dir: Path
+    resume: bool
+
+    def command(self) -> list[str]:
+        if self.resume:
+            argv = ["run", "--resume", str(self.run_dir)]
+        else:
+            argv = ["run", str(self.run_dir / rundir.CONFIG), "--out", str(self.run_dir), "--force"]
+        return [sys.executable, "-m", "lammps_heap", *argv, "--quiet"]
+
+
+def plan_jobs(sweep: Sweep, out: Path, retry_failed: bool) -> tuple[list[Job], dict[str, str]]:
+    """Which points to run: finished ones (done/arrested/not_steady) are skipped,
+    interrupted ones resumed, pending ones started, failed ones rerun from scratch only
+    with ``retry_failed``. Returns the jobs and every point's stored status."""
+    jobs, status = [], {}
+    for point in sweep.points:
+        path = point_dir(out, point)
+        status[point.key] = stored_status(path)
+        state = status[point.key]
+        if state in FINISHED_OK or (state == "failed" and not retry_failed):
+            continue
+        if state == "failed":
+            for name in ("analysis.json", "profiles.csv"):
+                (path / name).unlink(missing_ok=True)
+        jobs.append(Job(point, path, resume=state == "interrupted"))
+    return jobs, status
+
+
+# ---------------------------------------------------------------------------- a point's task
+# In each worker process: the run processes it started (key -> Popen) and the sweeps told
+# to stop, so that a stop request reaches the running points and no new one starts.
+_CHILDREN: dict[str, subprocess.Popen] = {}
+_ACTIVE: set[str] = set()  # points whose task is running (the run, then its analysis)
+_STOPPING: set[str] = set()
+_LOCK = threading.Lock()
+
+
+def run_point_process(command: list[str], run_dir: str, key: str, sweep_id: str) -> dict:
+    """The Dask task: run one point in its own process and return its status.
+
+    A finished point is analysed here too (analysis.json, profiles.csv). The process's
+    output is appended to RUN_DIR/sweep-run.log. A process that dies without writing
+    summary.json (a segfault, a kill) is recorded as ``failed`` there, unless it died of
+    SIGINT/SIGTERM before the engine started (``interrupted``).
+    """
+    path = Path(run_dir)
+    started = time.monotonic()
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    with _LOCK:
+        if sweep_id in _STOPPING:
+            return {"key": key, "status": "not_started", "message": "the sweep was stopped"}
+        _ACTIVE.add(key)
+        (path / rundir.SUMMARY).unlink(missing_ok=True)  # this attempt's summary, or none
+        log = open(path / CHILD_LOG, "a")  # noqa: SIM115 - closed below, after the process
+        log.write(f"# {time.strftime('%Y-%m-%d %H:%M:%S')} {shlex.join(command)}\n")
+        log.flush()
+        try:
+            proc = subprocess.Popen(
+                command, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env
+            )
+        except OSError:
+            log.close()
+            _ACTIVE.discard(key)
+            raise
+        _CHILDREN[key] = proc
+    try:
+        code = proc.wait()
+        log.close()
+        with _LOCK:
+            _CHILDREN.pop(key, None)
+        summary = rundir.read_json(path / rundir.SUMMARY)
+        if summary is None:
+            summary = _crash_summary(path, code)
+        if summary["status"] == "interrupted":
+            with _LOCK:  # stopped from outside (Ctrl-C on the terminal): start no more points
+                _STOPPING.add(sweep_id)
+        elif summary["status"] in FINISHED_OK:
+            try:  # analyse where it ran, in parallel; gather_results reuses analysis.json
+                analyse_point(path)
+            except Exception as exc:  # gather_results tries again and reports
+                print(f"analysis of {path} failed: {exc!r}", file=sys.stderr)
+    finally:
+        log.close()
+        with _LOCK:
+            _CHILDREN.pop(key, None)
+            _ACTIVE.discard(key)
+    return {
+        "key": key,
+        "status": summary["status"],
+        "message": summary.get("message", ""),
+        "lammps_message": summary.get("lammps_message", ""),
+        "returncode": code,
+        "wall_time_s": time.monotonic() - started,
+    }
+
+
+def _crash_summary(path: Path, code: int) -> dict[str, Any]:
+    """summary.json for a run process that ended without writing one."""
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f"signal {-code}"
+        if -code in (signal.SIGINT, signal.SIGTERM):
+            return {"status": "interrupted", "message": f"the run process got {name} early"}
+        message = f"the run process was killed by {name}"
+    elif code == 130:
+        return {"status": "interrupted", "message": "interrupted before the run started"}
+    else:
+        message = f"the run process exited with status {code} without a summary"
+    tail = (path / CHILD_LOG).read_text(errors="replace").splitlines()[-5:]
+    errors = [line for line in tail if "ERROR" in line or "error" in line]
+    summary = {
+        "status": "failed",
+        "message": message + (f": {errors[-1].strip()}" if errors else ""),
+        "lammps_message": errors[-1].strip() if errors else "",
+        "returncode": code,
+    }
+    rundir.atomic_write_json(path / rundir.SUMMARY, summary)
+    return summary
+
+
+def running_points() -> list[str]:
+    """In a worker: the keys of the points being run or analysed."""
+    with _LOCK:
+        return sorted(_ACTIVE)
+
+
+def stop_children(sweep_id: str) -> int:
+    """In a worker: start no more points of this sweep; SIGTERM the running ones (the
+    engine checkpoints and stops at the next block). Returns how many were signalled."""
+    with _LOCK:
+        _STOPPING.add(sweep_id)
+        procs = list(_CHILDREN.values())
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+    return len(procs)
+
+
+# ---------------------------------------------------------------------------- execution
+@dataclass(frozen=True)
+class SweepReport:
+    """How a sweep invocation ended: every point's status and what was run."""
+
+    out: Path
+    status: dict[str, str]
+    ran: int
+    interrupted: bool
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def counts(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for s in self.status.values():
+            out[s] = out.get(s, 0) + 1
+        return out
+
+    @property
+    def exit_code(self) -> int:
+        """0 every point finished (done/arrested/not_steady); 1 any failed; 130 stopped."""
+        if self.interrupted:
+            return 130
+        if any(s == "failed" for s in self.status.values()):
+            return 1
+        if all(s in FINISHED_OK for s in self.status.values()):
+            return 0
+        return 130  # some point was stopped from outside: resumable
+
+
+class _Interrupt:
+    """SIGTERM -> KeyboardInterrupt in the main thread, so both stop a sweep cleanly."""
+
+    def __enter__(self) -> _Interrupt:
+        self.previous = None
+        if threading.current_thread() is threading.main_thread():
+            self.previous = signal.signal(signal.SIGTERM, self._raise)
+        return self
+
+    @staticmethod
+    def _raise(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    def __exit__(self, *exc: object) -> None:
+        if self.previous is not None:
+            signal.signal(signal.SIGTERM, self.previous)
+
+
+def _start_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
+    """A Dask client: to ``scheduler`` when given, else to a LocalCluster of ``workers``
+    single-threaded worker processes (whose SIGINT is ignored: Ctrl-C is handled here)."""
+    try:
+        import dask
+        from dask.distributed import Client, LocalCluster
+    except ImportError:  # pragma: no cover - a declared dependency
+        raise LammpsHeapError(
+            "sweeps need dask.distributed: pip install 'dask[distributed]'"
+        ) from None
+    if scheduler:
+        try:
+            return Client(scheduler, timeout="30s"), None
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError("--scheduler", scheduler, f"cannot reach it ({exc})") from None
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    # Workers spawned now inherit SIG_IGN: a Ctrl-C does not kill them mid-task. A
+    # saturation of 1 keeps queued points on the scheduler, not behind a long point.
+    try:
+        with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+            cluster = LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True,
+                dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
+            )  # fmt: skip
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    return Client(cluster), cluster
+
+
+class _Progress:
+    """An overall bar (tqdm on stderr when it is a terminal) or one line per point."""
+
+    def __init__(self, total: int, quiet: bool) -> None:
+        self.quiet, self.total, self.finished = quiet, total, 0
+        self.bar = None
+        if not quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc="sweep", unit="point", file=sys.stderr,
+                            dynamic_ncols=True)  # fmt: skip
+
+    def update(self, running: int, failed: int, job: Job | None = None, result=None) -> None:
+        if job is not None:
+            self.finished += 1
+        if self.bar is not None:
+            if job is not None:
+                self.bar.update(1)
+            self.bar.set_postfix_str(f"running={running} failed={failed}")
+        elif job is not None and not self.quiet:
+            print(
+                f"lammps-heap: [{self.finished}/{self.total}] {job.point.key} "
+                f"({job.point.label}): {result['status']} {result.get('message', '')}".rstrip(),
+                file=sys.stderr,
+            )
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def execute_jobs(
+    sweep: Sweep,
+    out: Path,
+    jobs: list[Job],
+    status: dict[str, str],
+    *,
+    workers: int,
+    scheduler: str | None = None,
+    quiet: bool = False,
+) -> tuple[dict[str, str], dict[str, str], bool]:
+    """Run the jobs as Dask tasks; keep index.json current. Returns (status, messages,
+    interrupted?). Ctrl-C (or SIGTERM) asks every running point to checkpoint and stop,
+    waits for them, and closes the cluster; every point stays resumable."""
+    status, notes = dict(status), {}
+    sweep_id = uuid.uuid4().hex
+    client, cluster = _start_client(min(workers, len(jobs)), scheduler)
+    progress = _Progress(len(jobs), quiet)
+    futures: dict[Any, Job] = {}
+    interrupted = False
+    try:
+        for job in jobs:
+            status[job.point.key] = "queued"
+            future = client.submit(
+                run_point_process, job.command(), str(job.run_dir), job.point.key, sweep_id,
+                key=f"lammps-heap-{job.point.key}-{sweep_id[:8]}", pure=False, retries=0,
+            )  # fmt: skip
+            futures[future] = job
+        write_index(sweep, out, status, notes)
+        pending = set(futures)
+        running_keys: set[str] = set()
+        last_poll = 0.0
+        while pending:
+            time.sleep(POLL_S)
+            changed = False
+            for future in [f for f in pending if f.done()]:
+                pending.discard(future)
+                job = futures[future]
+                result = _result(future, job)
+                status[job.point.key] = result["status"]
+                notes[job.point.key] = result.get("lammps_message") or result.get("message", "")
+                failed = sum(status[j.point.key] == "failed" for j in jobs)
+                progress.update(len(running_keys), failed, job, result)
+                changed = True
+            if time.monotonic() - last_poll > 2 * POLL_S:
+                last_poll = time.monotonic()
+                running_keys = _running(client, futures, pending)
+                for future in pending:
+                    key = futures[future].point.key
+                    new = "running" if key in running_keys else "queued"
+                    changed |= status[key] != new
+                    status[key] = new
+                failed = sum(status[j.point.key] == "failed" for j in jobs)
+                progress.update(len(running_keys), failed)
+            if changed:
+                write_index(sweep, out, status, notes)
+    except KeyboardInterrupt:
+        interrupted = True
+        progress.close()
+        print("lammps-heap: stopping: running points checkpoint and stop "
+              "(Ctrl-C again to leave at once)", file=sys.stderr)  # fmt: skip
+        _stop(client, sweep_id, list(futures))
+    finally:
+        progress.close()
+        _close(client, cluster)
+    for job in jobs:  # the run directories are the truth once the tasks are over
+        stored = stored_status(job.run_dir)
+        if status[job.point.key] in ("queued", "running", "not_started") or interrupted:
+            status[job.point.key] = stored
+    write_index(sweep, out, status, notes)
+    return status, notes, interrupted
+
+
+def _result(future: Any, job: Job) -> dict[str, Any]:
+    try:
+        return future.result()
+    except Exception as exc:  # the task itself failed (a worker died): the point did not
+        return {"key": job.point.key, "status": "failed", "message": f"task failed: {exc}"}
+
+
+def _running(client: Any, futures: dict[Any, Job], pending: set) -> set[str]:
+    """The points being run (or analysed) on some worker right now."""
+    try:
+        per_worker = client.run(running_points)
+    except Exception:  # a worker is busy starting or gone: report nothing this time
+        return set()
+    live = {key for keys in per_worker.values() for key in keys}
+    return {futures[f].point.key for f in pending if futures[f].point.key in live}
+
+
+def _stop(client: Any, sweep_id: str, futures: list) -> None:
+    """Tell every worker to stop this sweep; wait for the running points to stop."""
+    from dask.distributed import wait
+
+    try:
+        client.run(stop_children, sweep_id)
+        wait(futures, timeout=STOP_GRACE_S)
+    except KeyboardInterrupt:
+        print("lammps-heap: leaving now; the running points were told to stop",
+              file=sys.stderr)  # fmt: skip
+    except Exception as exc:  # a timeout, or workers already gone
+        print(f"lammps-heap: while stopping: {exc!r}", file=sys.stderr)
+
+
+def _close(client: Any, cluster: Any) -> None:
+    try:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    except Exception:  # pragma: no cover - best effort at shutdown
+        pass
+
+
+def run_sweep(
+    sweep: Sweep,
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    retry_failed: bool = False,
+    quiet: bool = False,
+    results: bool = True,
+    figures: bool = True,
+) -> SweepReport:
+    """Run every point of ``sweep`` not finished yet into ``out``; then analyse every
+    finished point, gather the results and draw the figures."""
+    out = Path(out).resolve()  # the run processes get absolute run directories
+    workers = (os.cpu_count() or 1) if workers is None else workers
+    if workers < 1:
+        raise ConfigError("--workers", workers, "must be >= 1")
+    out.mkdir(parents=True, exist_ok=True)
+    prepare_store(sweep, out)
+    jobs, status = plan_jobs(sweep, out, retry_failed)
+    notes: dict[str, str] = {}
+    write_index(sweep, out, status, notes)
+    interrupted = False
+    if jobs:
+        if not quiet:
+            skipped = len(sweep.points) - len(jobs)
+            print(f"lammps-heap: sweep {sweep.source}: {len(sweep.points)} points, {len(jobs)} "
+                  f"to run, {skipped} finished already; into {out}", file=sys.stderr)  # fmt: skip
+        with _Interrupt():
+            status, notes, interrupted = execute_jobs(
+                sweep, out, jobs, status, workers=workers, scheduler=scheduler, quiet=quiet
+            )
+    messages: list[str] = []
+    if not interrupted and results:
+        gather_results(sweep, out, quiet=quiet)
+        if figures:
+            from lammps_heap import plots
+
+            _, notes_ = plots.plot_sweep(out)
+            messages += notes_
+    return SweepReport(out, status, len(jobs), interrupted, tuple(messages))
+
+
+# ---------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class ReplicaMean:
+    """The mean of a quantity over replicas, its standard error and how many entered."""
+
+    value: float
+    stderr: float
+    n: int
+
+
+def combine_replicas(values: Sequence[float], stderrs: Sequence[float]) -> ReplicaMean:
+    """Mean over replicas x_bar = sum(x_i)/n, with standard error
+    max(sqrt(sum(se_i^2))/n, s/sqrt(n)), s the sample standard deviation of the x_i: the
+    propagated error, or the scatter between replicas when that is larger. Replicas
+    without a value are left out; an unknown se_i leaves the scatter alone; n = 1 keeps
+    its own error."""
+    x = np.asarray(values, dtype=float)
+    se = np.asarray(stderrs, dtype=float)
+    keep = np.isfinite(x)
+    x, se = x[keep], se[keep]
+    n = len(x)
+    if n == 0:
+        return ReplicaMean(math.nan, math.nan, 0)
+    mean = float(x.mean())
+    propagated = float(np.sqrt(np.sum(se**2)) / n) if np.all(np.isfinite(se)) else math.nan
+    spread = float(x.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    return ReplicaMean(mean, float(np.fmax(propagated, spread)), n)
+
+
+def parameter_columns(axes: Sequence[str]) -> list[str]:
+    """The parameter columns of results.csv: the standard ones, then any other axis."""
+    return [*PARAMETERS, *(a for a in axes if a not in PARAMETERS)]
+
+
+def _parameter_value(point: SweepPoint, name: str) -> Any:
+    section, _, key = name.partition(".")
+    obj = getattr(point.config, section, None)
+    if obj is not None and hasattr(obj, key):
+        return getattr(obj, key)
+    return point.values_dict.get(name)
+
+
+def analyse_point(run_dir: Path) -> tuple[dict[str, Any] | None, str]:
+    """analysis.json of a finished point (computed and written when missing or older
+    than summary.json), or None with the reason."""
+    from lammps_heap import analysis as an
+
+    path = run_dir / an.ANALYSIS
+    summary = run_dir / rundir.SUMMARY
+    if (
+        path.exists()
+        and (run_dir / an.PROFILES_CSV).exists()
+        and (not summary.exists() or path.stat().st_mtime >= summary.stat().st_mtime)
+    ):
+        doc = rundir.read_json(path)
+        if doc is not None:
+            return doc, ""
+    try:
+        result = an.analyze_run_dir(run_dir)
+    except (LammpsHeapError, ValueError, KeyError) as exc:
+        return None, f"analysis failed: {exc}"
+    an.write_analysis(result, run_dir)
+    return result.to_dict(), ""
+
+
+def _fit_reasons(doc: dict[str, Any]) -> str:
+    by_reason: dict[str, list[str]] = {}
+    for q in QUANTITIES:
+        entry = doc.get(q) or {}
+        if entry.get("value") is None:
+            by_reason.setdefault(entry.get("reason") or "no value", []).append(q)
+    return "; ".join(f"{', '.join(qs)}: {reason}" for reason, qs in by_reason.items())
+
+
+def results_table(sweep: Sweep, out: Path, quiet: bool = True):
+    """One row per point: hash, group, status, parameters, each quantity with its
+    standard error (``q``, ``q_err``; NaN where the fit failed) and a ``reason``."""
+    import pandas as pd
+
+    params = parameter_columns(sweep.axes)
+    rows = []
+    for point in sweep.points:
+        path = point_dir(out, point)
+        status = stored_status(path)
+        row: dict[str, Any] = {"hash": point.key, "group": point.group, "index": point.index,
+                               "replica": point.replica}  # fmt: skip
+        row.update({name: _parameter_value(point, name) for name in params})
+        row["status"] = status
+        doc, reason = None, ""
+        if status in FINISHED_OK:
+            doc, reason = analyse_point(path)
+        elif status == "failed":
+            summary = rundir.read_json(path / rundir.SUMMARY) or {}
+            reason = f"run failed: {summary.get('lammps_message') or summary.get('message', '')}"
+        else:
+            reason = f"not finished (status {status})"
+        for q in QUANTITIES:
+            entry = (doc or {}).get(q) or {}
+            value, err = entry.get("value"), entry.get("stderr")
+            row[q] = math.nan if value is None else float(value)
+            row[f"{q}_err"] = math.nan if err is None else float(err)
+        row["reason"] = _fit_reasons(doc) if doc is not None else reason
+        row["dir"] = f"{POINTS_DIR}/{point.key}"
+        rows.append(row)
+        if not quiet and doc is None and status in FINISHED_OK:
+            print(f"lammps-heap: {point.key}: {reason}", file=sys.stderr)
+    return pd.DataFrame(rows)
+
+
+def _status_of(statuses: Sequence[str]) -> str:
+    unique = sorted(set(statuses))
+    return unique[0] if len(unique) == 1 else "mixed(" + ",".join(unique) + ")"
+
+
+def combined_table(results, axes: Sequence[str]):
+    """The replicas of each point (same parameters but the seed) combined with
+    :func:`combine_replicas`: one row per group."""
+    import pandas as pd
+
+    params = [c for c in parameter_columns(axes) if c != SEED]
+    rows = []
+    for group, part in results.groupby("group", sort=False):
+        ok = part[part["status"].isin(FINISHED_OK)]
+        row: dict[str, Any] = {"group": group}
+        row.update({c: part.iloc[0][c] for c in params})
+        row["n_replicas"] = len(part)
+        row["n_finished"] = len(ok)
+        row["status"] = _status_of(list(part["status"]))
+        for q in QUANTITIES:
+            mean = combine_replicas(ok[q].to_numpy(), ok[f"{q}_err"].to_numpy())
+            row[q], row[f"{q}_err"], row[f"{q}_n"] = mean.value, mean.stderr, mean.n
+        reasons = sorted({r for r in part["reason"] if r})
+        row["reason"] = " | ".join(reasons)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+RELATIONS = (
+    ("l_nu_vs_tan_theta", "tan_theta", "l_nu"),  # l_nu = slope tan(theta) + intercept
+    ("lambda_vs_h", "h", "lambda"),  # lambda = slope h + intercept (Camenen & Richard)
+)
+
+
+def relation_groups(table, axes: Sequence[str]) -> Iterator[tuple[dict[str, Any], Any]]:
+    """(parameters, rows) for each set of parameters other than theta and the seed: the
+    friction pair (mu_g, mu_w), the gap and any other axis."""
+    keys = [c for c in parameter_columns(axes) if c not in (THETA, SEED)]
+    for values, part in table.groupby(keys, sort=True, dropna=False):
+        yield dict(zip(keys, values, strict=True)), part
+
+
+def relations_table(combined, axes: Sequence[str]):
+    """Straight-line fits across angles (fits.fit_line, weighted by the errors of y):
+    l_nu vs tan(theta) and lambda vs h, per friction pair; only points whose replicas are
+    all ``done``. A relation that cannot be fitted gets NaN and a reason."""
+    import pandas as pd
+
+    from lammps_heap import fits
+
+    rows = []
+    for params, part in relation_groups(combined, axes):
+        flowing = part[part["status"] == "done"].copy()
+        flowing["tan_theta"] = np.tan(np.radians(flowing[THETA].astype(float)))
+        for name, xcol, ycol in RELATIONS:
+            sel = flowing[np.isfinite(flowing[xcol]) & np.isfinite(flowing[ycol])]
+            err = sel[f"{ycol}_err"].to_numpy(dtype=float)
+            err = err if len(err) and np.all(np.isfinite(err) & (err > 0)) else None
+            row: dict[str, Any] = {"relation": name, **params, "n_points": len(sel)}
+            result = fits.fit_line(sel[xcol].to_numpy(float), sel[ycol].to_numpy(float), err)
+            for p in ("slope", "intercept"):
+                est = result.params.get(p) if result.ok else None
+                row[p] = est.value if est else math.nan
+                row[f"{p}_err"] = est.stderr if est else math.nan
+            row["chi2_reduced"] = result.chi2_reduced if result.ok else math.nan
+            row["x_min"] = float(sel[xcol].min()) if len(sel) else math.nan
+            row["x_max"] = float(sel[xcol].max()) if len(sel) else math.nan
+            reason = "" if result.ok else result.reason
+            if not result.ok and len(sel) < len(part):
+                reason += f" ({len(part) - len(sel)} of {len(part)} points without both values"
+                reason += " or not all replicas done)"
+            row["reason"] = reason
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def gather_results(sweep: Sweep, out: str | Path, quiet: bool = True) -> dict[str, Path]:
+    """Analyse the finished points and write results.csv / .parquet,
+    results_combined.csv and relations.csv into ``out``."""
+    out = Path(out)
+    table = results_table(sweep, out, quiet=quiet)
+    combined = combined_table(table, sweep.axes)
+    relations = relations_table(combined, sweep.axes)
+    paths = {
+        "results": out / RESULTS_CSV,
+        "parquet": out / RESULTS_PARQUET,
+        "combined": out / COMBINED_CSV,
+        "relations": out / RELATIONS_CSV,
+    }
+    rundir.atomic_write_text(paths["results"], table.to_csv(index=False))
+    tmp = paths["parquet"].with_name(f".{RESULTS_PARQUET}.tmp")
+    table.to_parquet(tmp, index=False)
+    os.replace(tmp, paths["parquet"])
+    rundir.atomic_write_text(paths["combined"], combined.to_csv(index=False))
+    rundir.atomic_write_text(paths["relations"], relations.to_csv(index=False))
+    return paths

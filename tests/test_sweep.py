@@ -1,0 +1,412 @@
+"""Sweeps: grid expansion and validation, the hash store, Dask execution, results, figures."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from lammps_heap import cli, rundir
+from lammps_heap import sweep as sw
+from lammps_heap.errors import ConfigError
+
+# The tiny heap of tests/data/tiny.toml with a fixed protocol: ~3-4 s a point.
+TINY_BASE = """
+[base.grains]
+count = 80
+[base.geometry]
+length = 10.0
+[base.protocol]
+settle_steps = 160000
+transient_steps = 20000
+average_steps = 10000
+block_steps = 2000
+sample_every = 100
+thermo_every = 2000
+restart_every = 0
+[base.output]
+dump_every = 5000
+[base.steady]
+mode = "fixed"
+"""
+# Two flowing points and one whose grains are thrown out of the box ("ERROR: Lost atoms").
+STORE_POINTS = """
+[[points]]
+protocol.theta = 30.0
+[[points]]
+protocol.theta = 34.0
+[[points]]
+protocol.theta = 34.0
+protocol.initial_speed = 1000.0
+"""
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+def _tiny(**axes: object) -> dict:
+    import tomllib
+
+    data = tomllib.loads(TINY_BASE)
+    data["axes"] = axes
+    return data
+
+
+# ------------------------------------------------------------------------- the grid
+def test_full_grid_with_replicas_and_hashes():
+    sweep = sw.sweep_from_dict(
+        _tiny(**{"protocol.theta": [30, 34], "material.mu_w": [0.3, 1.0], "replicas": 2})
+    )
+    assert sweep.axes == ("protocol.theta", "material.mu_w")
+    assert len(sweep.points) == 8
+    first = sweep.points[0]
+    assert first.values_dict == {"protocol.theta": 30, "material.mu_w": 0.3}
+    assert [p.replica for p in sweep.points[:2]] == [0, 1]
+    # seed = base seed + replica index; replicas share a group, nothing else does
+    assert [p.config.protocol.seed for p in sweep.points[:2]] == [20260, 20261]
+    assert sweep.points[0].group == sweep.points[1].group
+    assert len({p.group for p in sweep.points}) == 4
+    assert len({p.key for p in sweep.points}) == 8
+    # the hash: 12 hex of sha256 of the sorted JSON of the resolved configuration
+    text = json.dumps(first.config.to_dict(), sort_keys=True, separators=(",", ":"))
+    assert first.key == hashlib.sha256(text.encode()).hexdigest()[:12]
+    assert first.config.material.mu_w == 0.3 and first.config.protocol.theta == 30.0
+    assert sweep.points[-1].config.material.mu_w == 1.0
+    assert sweep.points[-1].config.protocol.theta == 34.0
+
+
+def test_points_list_times_axes_and_nested_or_quoted_keys():
+    data = _tiny(protocol={"theta": [30, 40]})  # what TOML makes of protocol.theta = [...]
+    data["points"] = [
+        {"material": {"mu_g": 0.3, "mu_w": 0.6}},
+        {"material.mu_g": 1.0, "material.mu_w": 1.0, "geometry.gap": 1.5},
+    ]
+    sweep = sw.sweep_from_dict(data)
+    assert sweep.axes == ("material.mu_g", "material.mu_w", "geometry.gap", "protocol.theta")
+    assert [(p.config.material.mu_g, p.config.protocol.theta) for p in sweep.points] == [
+        (0.3, 30.0), (0.3, 40.0), (1.0, 30.0), (1.0, 40.0),
+    ]  # fmt: skip
+    assert sweep.points[2].config.geometry.gap == 1.5
+    assert sweep.points[0].config.geometry.gap == pytest.approx(1.32)
+    # --set changes the base of every point; an axis still wins over it
+    changed = sw.sweep_from_dict(data, ["material.k_n=2e6", "protocol.theta=20"])
+    assert {p.config.material.k_n for p in changed.points} == {2e6}
+    assert [p.config.protocol.theta for p in changed.points] == [30.0, 40.0, 30.0, 40.0]
+    assert changed.points[0].key != sweep.points[0].key
+    # a point keeps its hash whatever else the sweep holds
+    alone = sw.sweep_from_dict(_tiny(**{"protocol.theta": [30]}))
+    same = sw.sweep_from_dict(_tiny(**{"protocol.theta": [30, 34]}))
+    assert alone.points[0].key == same.points[0].key
+
+
+@pytest.mark.parametrize(
+    ("data", "key", "words"),
+    [
+        ({"axes": {"protocol.thetta": [30]}}, "axes.protocol.thetta", "did you mean"),
+        ({"axes": {"protocol.theta": 30}}, "axes.protocol.theta", "non-empty list"),
+        ({"axes": {"replicas": 0}}, "axes.replicas", "integer >= 1"),
+        ({"axis": {}}, "axis", "did you mean axes"),
+        ({"points": [{"material.mu": 1}]}, "points[1].material.mu", "unknown setting"),
+        ({"axes": {"protocol.theta": [30, 30.0]}}, "points", "same configuration as sweep point 1"),
+    ],
+)  # fmt: skip
+def test_bad_sweep_files_name_the_setting(data, key, words):
+    with pytest.raises(ConfigError) as info:
+        sw.sweep_from_dict(data)
+    assert info.value.key == key
+    assert words in str(info.value)
+
+
+def test_bad_axis_name_and_bad_value_exit_2_before_any_run(tmp_path, capsys):
+    out = tmp_path / "out"
+    bad_name = _write(tmp_path / "a.toml", TINY_BASE + '[axes]\n"material.mu_ww" = [0.6]\n')
+    assert cli.main(["sweep", str(bad_name), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "axes.material.mu_ww" in err and "did you mean material.mu_w" in err
+    bad_value = _write(tmp_path / "b.toml", TINY_BASE + "[axes]\nmaterial.mu_w = [0.6, -1]\n")
+    assert cli.main(["sweep", str(bad_value), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "material.mu_w = -1.0: friction must be >= 0" in err
+    assert "[sweep point 2 of 2: material.mu_w=-1 replica=0]" in err
+    assert "Traceback" not in err
+    assert not out.exists()  # validated up front: nothing was written, nothing ran
+
+
+def test_combine_replicas_takes_the_larger_error():
+    # scatter dominates: s / sqrt(n) = 1 / sqrt(3) > sqrt(3 * 0.1^2) / 3
+    m = sw.combine_replicas([1.0, 2.0, 3.0], [0.1, 0.1, 0.1])
+    assert (m.value, m.n) == (2.0, 3)
+    assert m.stderr == pytest.approx(1 / math.sqrt(3))
+    # propagated errors dominate: sqrt(0.3^2 + 0.4^2) / 2 = 0.25 > 0
+    m = sw.combine_replicas([1.0, 1.0], [0.3, 0.4])
+    assert m.stderr == pytest.approx(0.25)
+    # a replica without a value is left out; one without an error leaves the scatter
+    m = sw.combine_replicas([1.0, math.nan, 3.0], [math.nan, 0.1, 0.1])
+    assert (m.value, m.n) == (2.0, 2)
+    assert m.stderr == pytest.approx(1.0)
+    assert sw.combine_replicas([5.0], [0.2]) == sw.ReplicaMean(5.0, 0.2, 1)
+    assert sw.combine_replicas([math.nan], [0.2]).n == 0
+
+
+def test_relations_fit_lines_per_friction_pair_or_say_why():
+    theta = np.array([25.0, 30.0, 35.0, 40.0])
+    rows = []
+    for mu_w in (0.6, 1.0):
+        for t in theta:
+            tan = math.tan(math.radians(t))
+            rows.append({
+                "protocol.theta": t, "material.mu_g": 0.3, "material.mu_w": mu_w,
+                "geometry.gap": 1.32, "status": "done" if mu_w == 0.6 or t < 30 else "failed",
+                "l_nu": 2.0 * tan + 0.1, "l_nu_err": 0.01,
+                "h": 4.0 * tan, "h_err": 0.1, "lambda": 0.5 * 4.0 * tan + 0.2, "lambda_err": 0.02,
+            })  # fmt: skip
+    table = sw.relations_table(pd.DataFrame(rows), ["protocol.theta", "material.mu_w"])
+    good = table[table["material.mu_w"] == 0.6].set_index("relation")
+    assert good.loc["l_nu_vs_tan_theta", "slope"] == pytest.approx(2.0)
+    assert good.loc["l_nu_vs_tan_theta", "intercept"] == pytest.approx(0.1)
+    assert good.loc["lambda_vs_h", "slope"] == pytest.approx(0.5)
+    assert good.loc["lambda_vs_h", "intercept"] == pytest.approx(0.2)
+    assert good.loc["lambda_vs_h", "slope_err"] > 0
+    bad = table[table["material.mu_w"] == 1.0]
+    assert bad["slope"].isna().all()
+    assert bad["reason"].str.contains("too few points").all()
+
+
+def test_a_crashed_run_process_costs_its_point_only(tmp_path):
+    crash = [sys.executable, "-c", "import os, signal; os.kill(os.getpid(), signal.SIGSEGV)"]
+    result = sw.run_point_process(crash, str(tmp_path), "abc", "sweep-1")
+    assert result["status"] == "failed"
+    assert "SIGSEGV" in result["message"]
+    assert rundir.read_json(tmp_path / "summary.json")["status"] == "failed"
+    assert sw.stored_status(tmp_path) == "failed"
+    stopped = [sys.executable, "-c", "import os, signal; os.kill(os.getpid(), signal.SIGTERM)"]
+    (tmp_path / "summary.json").unlink()
+    assert sw.run_point_process(stopped, str(tmp_path), "abc", "sweep-2")["status"] == (
+        "interrupted"
+    )
+    # a sweep told to stop starts no more points
+    sw.stop_children("sweep-3")
+    assert sw.run_point_process(crash, str(tmp_path), "abc", "sweep-3")["status"] == ("not_started")
+
+
+# ------------------------------------------------------------------------- real runs
+@pytest.fixture(scope="module")
+def store(tmp_path_factory) -> Path:
+    """Three points on a real LocalCluster with two workers: two flow, one fails."""
+    root = tmp_path_factory.mktemp("sweep")
+    path = _write(root / "store.toml", TINY_BASE + STORE_POINTS)
+    out = root / "out"
+    code = cli.main(["sweep", str(path), "--out", str(out), "--workers", "2", "--quiet"])
+    assert code == 1  # one point failed
+    return out
+
+
+def _index(out: Path) -> dict[str, dict]:
+    doc = json.loads((out / "index.json").read_text())
+    return {(p["values"]["protocol.theta"], p["values"].get("protocol.initial_speed")): p
+            for p in doc["points"]}  # fmt: skip
+
+
+def _mtimes(out: Path) -> dict[str, int]:
+    return {p.name: (p / "summary.json").stat().st_mtime_ns for p in (out / "points").iterdir()}
+
+
+def _attempts(run_dir: Path) -> int:
+    return sum(line.startswith("# ") for line in (run_dir / sw.CHILD_LOG).read_text().splitlines())
+
+
+@pytest.mark.lammps
+def test_sweep_on_a_local_cluster_runs_every_point_and_a_failure_costs_one(store):
+    index = _index(store)
+    assert index[(30.0, None)]["status"] == "done"
+    assert index[(34.0, None)]["status"] == "done"
+    failed = index[(34.0, 1000.0)]
+    assert failed["status"] == "failed"
+    assert failed["message"].startswith("ERROR: Lost atoms")
+    for entry in index.values():
+        run_dir = store / entry["dir"]
+        assert run_dir.name == entry["hash"]
+        point = json.loads((run_dir / "point.json").read_text())
+        assert point["values"] == entry["values"]
+        from lammps_heap.config import load_config
+
+        assert sw.config_hash(load_config(run_dir / "config.toml").to_dict()) == entry["hash"]
+    summary = rundir.read_json(store / failed["dir"] / "summary.json")
+    assert summary["lammps_message"].startswith("ERROR: Lost atoms")
+
+
+@pytest.mark.lammps
+def test_results_tables_have_every_column(store):
+    results = pd.read_csv(store / "results.csv")
+    assert len(results) == 3
+    for q in sw.QUANTITIES:
+        assert q in results and f"{q}_err" in results
+    for col in ("hash", "status", "reason", "protocol.theta", "material.mu_g", "material.mu_w",
+                "geometry.gap", "protocol.seed", "protocol.initial_speed"):  # fmt: skip
+        assert col in results
+    done = results[results["status"] == "done"]
+    assert len(done) == 2
+    assert done["phi0"].between(0.7, 0.95).all() and (done["phi0_err"] > 0).all()
+    assert (done["l_nu"] > 0).all() and np.allclose(done["h"], 2 * done["l_nu"])
+    failed = results[results["status"] == "failed"].iloc[0]
+    assert math.isnan(failed["l_nu"]) and "Lost atoms" in failed["reason"]
+    # where a fit failed its value is NaN and the reason names the quantity
+    no_fit = results[(results["status"] == "done") & results["lambda"].isna()]
+    assert all("lambda" in r for r in no_fit["reason"])
+    parquet = pd.read_parquet(store / "results.parquet")
+    assert list(parquet.columns) == list(results.columns) and len(parquet) == 3
+    combined = pd.read_csv(store / "results_combined.csv")
+    assert len(combined) == 3 and (combined["n_replicas"] == 1).all()
+    relations = pd.read_csv(store / "relations.csv")
+    assert set(relations["relation"]) == {"l_nu_vs_tan_theta", "lambda_vs_h"}
+    assert len(relations) == 4  # per value of initial_speed, the other varied setting
+    for col in ("slope", "slope_err", "intercept", "intercept_err", "reason", "material.mu_g"):
+        assert col in relations
+    # two flowing angles are too few for a line with errors: said, not drawn
+    assert relations["slope"].isna().all()
+    assert relations["reason"].str.contains("too few points").all()
+
+
+# The store varies protocol.initial_speed too (the failing point): the per-angle figures
+# are drawn per value of every parameter but theta, and only the flowing group has any.
+FIGURE_FILES = [
+    f"{name}{tag}.{ext}"
+    for name, tag in [("solid_fraction", "_initial_speed1"), ("velocity", "_initial_speed1"),
+                      ("mu_of_i", "_initial_speed1"), ("lambda_vs_h", "")]
+    for ext in ("png", "pdf")
+]  # fmt: skip
+
+
+@pytest.mark.lammps
+def test_figures_are_written_and_redrawn_by_plot(store, capsys):
+    figures = store / "figures"
+    assert sorted(p.name for p in figures.glob("*.p*")) == sorted(FIGURE_FILES)
+    for name in FIGURE_FILES:
+        assert (figures / name).stat().st_size > 1000, name
+    shutil.rmtree(figures)
+    assert cli.main(["plot", str(store)]) == 0
+    printed = capsys.readouterr()
+    for name in FIGURE_FILES:
+        path = figures / name
+        assert path.stat().st_size > 1000 and str(path) in printed.out
+    # what could not be drawn is said: the failed group, fits the tiny heap cannot make
+    notes = (figures / "notes.txt").read_text()
+    assert "no finished point with profiles" in notes
+    assert "lambda vs h" in notes
+    assert cli.main(["plot", str(store / "nothing")]) == 2
+
+
+@pytest.mark.lammps
+def test_store_skips_finished_retries_failed_and_runs_only_new_points(store, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(store, out)
+    before = _mtimes(out)
+    path = _write(tmp_path / "store.toml", TINY_BASE + STORE_POINTS)
+    # the same sweep again: every point is finished (done, or failed without retry)
+    report = sw.run_sweep(sw.load_sweep(path), out, workers=2, quiet=True, figures=False)
+    assert report.ran == 0 and report.exit_code == 1
+    assert _mtimes(out) == before
+    # --retry-failed reruns the failed point only (it fails again)
+    report = sw.run_sweep(
+        sw.load_sweep(path), out, workers=2, quiet=True, retry_failed=True, figures=False
+    )
+    assert report.ran == 1 and report.exit_code == 1
+    failed = _index(out)[(34.0, 1000.0)]
+    after = _mtimes(out)
+    assert after[failed["hash"]] > before[failed["hash"]]
+    assert _attempts(out / failed["dir"]) == 2
+    assert {k: v for k, v in after.items() if k != failed["hash"]} == {
+        k: v for k, v in before.items() if k != failed["hash"]
+    }
+    # one more angle in the file: only the new point runs
+    more = _write(tmp_path / "more.toml", TINY_BASE + STORE_POINTS + "[[points]]\n"
+                  "protocol.theta = 38.0\n")  # fmt: skip
+    report = sw.run_sweep(sw.load_sweep(more), out, workers=2, quiet=True, figures=False)
+    assert report.ran == 1
+    index = _index(out)
+    assert index[(38.0, None)]["status"] == "done"
+    assert set(_mtimes(out)) - set(after) == {index[(38.0, None)]["hash"]}
+    assert {k: v for k, v in _mtimes(out).items() if k in after} == after
+    results = pd.read_csv(out / "results.csv")
+    assert len(results) == 4 and (results["status"] == "done").sum() == 3
+    # three flowing angles: l_nu vs tan(theta) is now fitted
+    relations = pd.read_csv(out / "relations.csv")
+    flowing = relations[relations["protocol.initial_speed"] == 1.0].set_index("relation")
+    assert np.isfinite(flowing.loc["l_nu_vs_tan_theta", "slope"])
+    assert flowing.loc["l_nu_vs_tan_theta", "n_points"] == 3
+    assert flowing.loc["l_nu_vs_tan_theta", "slope_err"] > 0
+
+
+# A slower tiny point with checkpoints, to stop mid-run (tests/data/resume.toml).
+RESUMABLE = (
+    TINY_BASE.replace("transient_steps = 20000", "transient_steps = 40000")
+    .replace("average_steps = 10000", "average_steps = 100000")
+    .replace("restart_every = 0", "restart_every = 20000")
+    + '[axes]\n"protocol.theta" = [34.0]\n'
+)
+
+
+def _running_lammps(run_dir: Path) -> list[int]:
+    import psutil
+
+    pids = []
+    for proc in psutil.process_iter(["pid", "cmdline"]):
+        cmd = " ".join(proc.info["cmdline"] or [])
+        if "lammps_heap" in cmd and " run " in f" {cmd} " and str(run_dir) in cmd:
+            pids.append(proc.info["pid"])
+    return pids
+
+
+@pytest.mark.lammps
+@pytest.mark.parametrize("whom", ["sweep", "group"])
+def test_interrupted_sweep_stops_its_points_and_resumes_them(tmp_path, whom):
+    path = _write(tmp_path / "resumable.toml", RESUMABLE)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lammps_heap", "sweep", str(path), "--out", str(out),
+         "--workers", "1", "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )  # fmt: skip
+    point = sw.load_sweep(path).points[0]
+    run_dir = out / "points" / point.key
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 120:
+        state = rundir.read_json(run_dir / "state.json")
+        if state and state["stage"] == "measure" and state["step"] > 200_000:
+            break
+        time.sleep(0.05)
+    else:
+        proc.kill()
+        raise AssertionError("the point never reached its averaging window")
+    if whom == "sweep":  # SIGINT to the sweep only: it must stop the point itself
+        os.kill(proc.pid, signal.SIGINT)
+    else:  # Ctrl-C on a terminal: the sweep, its workers and the run process all get it
+        os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert _running_lammps(run_dir) == []
+    assert rundir.read_json(run_dir / "summary.json")["status"] == "interrupted"
+    assert json.loads((out / "index.json").read_text())["points"][0]["status"] == "interrupted"
+    stopped_at = rundir.read_json(run_dir / "state.json")["step"]
+    assert stopped_at < 300_000
+    # the same sweep again resumes the point from its checkpoint
+    report = sw.run_sweep(sw.load_sweep(path), out, workers=1, quiet=True, figures=False)
+    assert report.exit_code == 0 and report.ran == 1
+    assert "resumed at step" in (run_dir / "run.log").read_text()
+    summary = rundir.read_json(run_dir / "summary.json")
+    assert summary["status"] == "done" and summary["steps"]["final"] == 300_000
+    assert json.loads((out / "index.json").read_text())["points"][0]["status"] == "done"
