@@ -510,16 +510,19 @@ def load_config(
     path: str | Path | None, overrides: list[str] | tuple[str, ...] = ()
 ) -> SimulationConfig:
     """Read a TOML configuration (None: the defaults) and apply ``--set`` overrides."""
-    data: dict[str, Any] = {}
-    if path is not None:
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ConfigError("CONFIG", str(path), "no such file") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError("CONFIG", str(path), f"is not valid TOML: {exc}") from None
+    data = read_toml(path, "CONFIG") if path is not None else {}
     return config_from_dict(data, overrides)
+
+
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """A TOML file as a dict; a missing or malformed file is a ConfigError named ``what``."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(what, str(path), "no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(what, str(path), f"is not valid TOML: {exc}") from None
 
 
 def to_toml(config: SimulationConfig, header: dict[str, Any] | None = None) -> str:

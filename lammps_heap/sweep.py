@@ -34,7 +34,6 @@ import subprocess
 import sys
 import threading
 import time
-import tomllib
 import uuid
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, fields
@@ -50,6 +49,7 @@ from lammps_heap.config import (
     SimulationConfig,
     config_from_dict,
     parse_override,
+    read_toml,
     to_toml,
 )
 from lammps_heap.errors import ConfigError, LammpsHeapError
@@ -170,14 +170,7 @@ def _apply(base: dict[str, Any], values: Sequence[tuple[str, Any]]) -> dict[str,
 def load_sweep(path: str | Path, overrides: Sequence[str] = ()) -> Sweep:
     """Read and validate a sweep file; ``overrides`` (``section.key=value``) apply to the
     base. Raises ConfigError naming the table, the point or the setting at fault."""
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError("SWEEP", str(path), "no such file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("SWEEP", str(path), f"is not valid TOML: {exc}") from None
-    return sweep_from_dict(data, overrides, source=str(path))
+    return sweep_from_dict(read_toml(path, "SWEEP"), overrides, source=str(path))
 
 
 def sweep_from_dict(
