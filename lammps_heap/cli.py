@@ -22,14 +22,14 @@ def _add_config_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "config", nargs="?", help="TOML configuration (default: the paper's values)"
     )
+    _add_set_arg(parser, "override one setting (repeatable), e.g. --set protocol.theta=40")
+
+
+def _add_set_arg(parser: argparse.ArgumentParser, text: str) -> None:
     parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="override one setting (repeatable), e.g. --set protocol.theta=40",
-    )
+        "--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+        help=text,
+    )  # fmt: skip
 
 
 def _load(args: argparse.Namespace):
@@ -254,10 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--retry-failed", action="store_true", help="rerun the points whose run failed"
     )
     sweep.add_argument("--quiet", action="store_true", help="no progress bar or messages")
-    sweep.add_argument(
-        "--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-        help="override one setting of the base configuration (repeatable)",
-    )  # fmt: skip
+    _add_set_arg(sweep, "override one setting of the base configuration (repeatable)")
     sweep.set_defaults(func=cmd_sweep)
 
     plot = sub.add_parser("plot", help="redraw a sweep's figures from its stored results")
