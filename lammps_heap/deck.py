@@ -30,14 +30,11 @@ ALLOWED_WORDS = frozenset(
     {
         *contact.MASS_MODELS,
         "NULL",
-        "xplane",
         "yplane",
         "zplane",
         "sidewalls",
         "floor",
         "mobile",
-        "all",
-        "bed",
     }
 )
 STAGE_MARK = re.compile(r"^# @stage (\w+)\s*$", re.MULTILINE)

@@ -127,6 +127,7 @@ class HeapRun:
         self.monitor: list[dict[str, float]] = []
         self.progress = Progress()
         self.timings: dict[str, dict[str, float]] = {}
+        self._last_check: int | None = None  # step of the last steady-state check
 
     # ----------------------------------------------------------------- LAMMPS plumbing
     def _open_lammps(self, append_log: bool) -> None:
@@ -364,7 +365,7 @@ class HeapRun:
             return False
         # Look again once the series has grown by 5% (and at the last chunk): detection
         # costs far more than a chunk on small systems.
-        last = getattr(self, "_last_check", None)
+        last = self._last_check
         if last is not None and step < target and step - last < 0.05 * (step - tilt):
             return False
         self._last_check = step

@@ -353,6 +353,12 @@ def _read_csv(path: Path) -> pd.DataFrame:
         return pd.DataFrame()
 
 
+def _label_inset(inset: Axes, xlabel: str, ylabel: str) -> None:
+    inset.set_xlabel(xlabel, fontsize="small")
+    inset.set_ylabel(ylabel, fontsize="small")
+    inset.tick_params(labelsize="x-small")
+
+
 def _save(fig: Figure, folder: Path, name: str) -> list[Path]:
     paths = [folder / f"{name}.png", folder / f"{name}.pdf"]
     fig.savefig(paths[0], dpi=150)
@@ -426,9 +432,7 @@ def _profile_figures(
         why = relation.get("reason") if relation else "no relation row"
         notes.append(f"l_nu vs tan(theta), {title}: no line fit ({why})")
     plot_line_relation(points, "tan_theta", "l_nu", relation, ax=inset)
-    inset.set_xlabel(LABELS["tan"], fontsize="small")
-    inset.set_ylabel(LABELS["l_nu"], fontsize="small")
-    inset.tick_params(labelsize="x-small")
+    _label_inset(inset, LABELS["tan"], LABELS["l_nu"])
     written += _save(ax.figure, folder, f"solid_fraction{tag}")
     # Velocity, semi-log with a linear inset.
     ax = plot_velocity(series, notes=notes)
@@ -436,9 +440,7 @@ def _profile_figures(
     ax.legend(loc="lower right", fontsize="small", frameon=False)
     inset = ax.inset_axes([0.08, 0.55, 0.35, 0.4])
     plot_velocity(series, ax=inset, log=False)
-    inset.set_xlabel(LABELS["vx"], fontsize="small")
-    inset.set_ylabel(LABELS["y"], fontsize="small")
-    inset.tick_params(labelsize="x-small")
+    _label_inset(inset, LABELS["vx"], LABELS["y"])
     written += _save(ax.figure, folder, f"velocity{tag}")
     # mu(I).
     ax = plot_mu_of_i(series, notes=notes)

@@ -56,10 +56,10 @@ def statistical_inefficiency(series: np.ndarray) -> float:
     series = np.asarray(series, dtype=float)
     if len(series) < 4 or np.ptp(series) == 0 or not np.all(np.isfinite(series)):
         return 1.0
-    from lammps_heap.steady import _timeseries
+    from lammps_heap.steady import pymbar_timeseries
 
     try:
-        return max(1.0, float(_timeseries().statistical_inefficiency(series)))
+        return max(1.0, float(pymbar_timeseries().statistical_inefficiency(series)))
     except Exception:  # pymbar refuses degenerate series: treat them as uncorrelated
         return 1.0
 

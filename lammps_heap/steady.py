@@ -25,7 +25,7 @@ MONITORED = ("ke_mobile", "flow_rate", "vx_creep")
 MAX_DRIFT_Z = 3.0
 
 
-def _timeseries():
+def pymbar_timeseries():
     # pymbar logs a JAX notice on import; keep it off the user's terminal.
     with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
         from pymbar import timeseries
@@ -67,7 +67,7 @@ def equilibration(name: str, values: np.ndarray) -> SeriesEquilibration:
     # nskip: try every nskip-th start only; keeps a check well under a second for the
     # few thousand samples of a long run.
     nskip = max(1, len(values) // 200)
-    t0, g, neff = _timeseries().detect_equilibration(values, nskip=nskip)
+    t0, g, neff = pymbar_timeseries().detect_equilibration(values, nskip=nskip)
     return SeriesEquilibration(
         name, int(t0), float(g), float(neff), drift_z(values[int(t0) :], float(g))
     )
