@@ -72,19 +72,24 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError("--out", None, "give the run directory: run CONFIG --out DIR")
     config = _load(args) if args.resume is None else None
     run_dir = args.resume if args.resume is not None else args.out
-    config, path, resuming = engine.plan_run(
-        config, run_dir, resume=args.resume is not None, force=args.force
-    )
-    if args.ranks > 1:
-        argv = ["run", "--execute", str(path), "--mode", "resume" if resuming else "fresh"]
-        command, env = engine.mpi_command(args.ranks, argv + (["--quiet"] if args.quiet else []))
-        code = subprocess.call(command, env=env)
-        summary = engine.rundir.read_json(path / engine.rundir.SUMMARY)
-        if summary is None:
-            raise RunError(f"mpiexec exited with status {code} and no summary", run_dir=str(path))
-    else:
-        reporters = default_reporters(path, args.quiet)
-        summary = engine.HeapRun(config, path, reporters).execute(resume=resuming)
+    # The lock is held here for the run's lifetime, also while MPI ranks execute.
+    with engine.rundir.locked(run_dir, create=args.resume is None):
+        config, path, resuming = engine.plan_run(
+            config, run_dir, resume=args.resume is not None, force=args.force
+        )
+        if args.ranks > 1:
+            argv = ["run", "--execute", str(path), "--mode", "resume" if resuming else "fresh"]
+            argv += ["--quiet"] if args.quiet else []
+            command, env = engine.mpi_command(args.ranks, argv)
+            code = subprocess.call(command, env=env)
+            summary = engine.rundir.read_json(path / engine.rundir.SUMMARY)
+            if summary is None:
+                raise RunError(
+                    f"mpiexec exited with status {code} and no summary", run_dir=str(path)
+                )
+        else:
+            reporters = default_reporters(path, args.quiet)
+            summary = engine.HeapRun(config, path, reporters).execute(resume=resuming)
     _report(summary, str(path))
     return RUN_EXIT.get(summary["status"], 1)
 

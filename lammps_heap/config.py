@@ -49,6 +49,14 @@ class Material:
     mu_w: grain-sidewall Coulomb friction (paper: 0.3, 0.6, 1; default 0.6 as in Fig. 5).
     mass_model: ``equal_mass`` (every grain has mass m, the paper's wording) or
         ``constant_density`` (rho_s fixed; a grain of diameter d has mass m).
+    mu_floor: friction of the flat floor that the bed is glued on and that stays under
+        it (paper: "the wall and the glued grains form the bumpy bottom"); default mu_g.
+        It touches a mobile grain only where the bed leaves a hole wider than that grain.
+    kernel: the LAMMPS implementation of the law (README, "Kernels"): ``auto`` (the
+        fastest exact one: ``hooke_history`` for equal_mass, ``granular`` for
+        constant_density), ``granular`` (pair granular, damping set pair by pair) or
+        ``hooke_history`` (gran/hooke/history with one damping per contact class; exact
+        for equal_mass only).
     """
 
     k_n: float = 5.6e6
@@ -57,6 +65,8 @@ class Material:
     mu_g: float = 0.3
     mu_w: float = 0.6
     mass_model: str = "equal_mass"
+    mu_floor: float = 0.3
+    kernel: str = "auto"
 
     def __post_init__(self) -> None:
         _require(self.k_n > 0, "material.k_n", self.k_n, "must be > 0")
@@ -75,11 +85,51 @@ class Material:
             self.mass_model,
             f"must be one of {', '.join(contact.MASS_MODELS)}",
         )
+        _require(self.mu_floor >= 0, "material.mu_floor", self.mu_floor, "friction must be >= 0")
+        _require(
+            self.kernel in contact.KERNELS,
+            "material.kernel",
+            self.kernel,
+            f"must be one of {', '.join(contact.KERNELS)}",
+        )
+        _require(
+            not (self.kernel == "hooke_history" and self.mass_model != "equal_mass"),
+            "material.kernel",
+            self.kernel,
+            "gran/hooke/history takes one damping per contact class, which gives e exactly "
+            "only when every grain has the same mass (mass_model = equal_mass); use "
+            "granular or auto",
+        )
 
     @property
     def k_t(self) -> float:
         """Tangential spring constant k_t = (k_t/k_n) k_n, in mg/d."""
         return self.kt_over_kn * self.k_n
+
+    @property
+    def resolved_kernel(self) -> str:
+        """The kernel the deck uses: ``auto`` resolved by the mass model."""
+        if self.kernel != "auto":
+            return self.kernel
+        return "hooke_history" if self.mass_model == "equal_mass" else "granular"
+
+    @property
+    def damping_ratio(self) -> float:
+        """zeta = -ln e / sqrt(pi^2 + ln^2 e) (lammps_heap.contact)."""
+        return contact.damping_ratio(self.restitution)
+
+    @property
+    def hooke_gamma_grain(self) -> float:
+        """gran/hooke/history's gamma_n for grain-grain contacts, 1/sqrt(d/g): its damping
+        force is m_eff gamma_n v_n, so gamma_n = eta_n/m_eff = 2 zeta sqrt(k_n/m_eff)
+        with m_eff = m/2 (equal_mass)."""
+        return contact.normal_damping(0.5, self.k_n, self.restitution) / 0.5
+
+    @property
+    def hooke_gamma_infinite(self) -> float:
+        """gamma_n for contacts with an infinite mass (sidewalls, floor, frozen bed
+        grains: LAMMPS takes m_eff = m of the mobile grain): 2 zeta sqrt(k_n/m)."""
+        return contact.normal_damping(1.0, self.k_n, self.restitution)
 
 
 @dataclass(frozen=True)
@@ -478,6 +528,7 @@ def config_from_dict(
     _resolve_pile_height(merged, typed, grains)
     grains = Grains(**typed["grains"])
     typed["geometry"].setdefault("gap", GAP_OVER_D_MAX * grains.d_max)
+    typed["material"].setdefault("mu_floor", typed["material"].get("mu_g", Material.mu_g))
     typed["protocol"].setdefault("lattice_spacing", LATTICE_OVER_D_MAX * grains.d_max)
     return SimulationConfig(
         material=Material(**typed["material"]),

@@ -20,6 +20,8 @@ import math
 from dataclasses import dataclass
 
 MASS_MODELS = ("equal_mass", "constant_density")
+# LAMMPS implementations of the law (README, "Kernels"): auto picks the fastest exact one.
+KERNELS = ("auto", "granular", "hooke_history")
 
 # Bounds on how finely the time step must resolve the shortest binary contact.
 MIN_STEPS_PER_CONTACT = 8.0

@@ -31,6 +31,7 @@ import numpy as np
 
 import lammps_heap
 from lammps_heap import rundir
+from lammps_heap.bed import BedCoverage, bed_coverage
 from lammps_heap.config import SimulationConfig, load_config, to_toml
 from lammps_heap.deck import environment, render_deck, split_stages
 from lammps_heap.errors import ConfigError, RunError
@@ -48,6 +49,7 @@ REPLAY_COMMANDS = frozenset(
 )  # fmt: skip
 MONITOR_COLUMNS = ("step", "time", *MONITORED, "n_wall_lo", "n_wall_hi")
 CHECKPOINTS_KEPT = 2
+BED_TYPE = 2  # the atom type of the glued bed (templates/heap.lmp.j2, stage glue)
 
 
 @dataclass
@@ -62,7 +64,7 @@ class Progress:
     window_start: int | None = None
     steady: dict[str, Any] | None = None
     outcome: str | None = None  # arrested / not_steady, decided in the flow stage
-    bed: dict[str, int] | None = None
+    bed: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -157,6 +159,16 @@ class HeapRun:
             "n_wall_hi": self._extract_scalar("n_wall_hi"),
         }
         self.monitor.append(row)
+
+    def _bed_coverage(self) -> BedCoverage:
+        """The glued bed's coverage (lammps_heap.bed), from every rank's atoms."""
+        n = int(self.lmp.get_natoms())
+        x = np.ctypeslib.as_array(self.lmp.gather_atoms("x", 1, 3), shape=(3 * n,))
+        radius = np.ctypeslib.as_array(self.lmp.gather_atoms("radius", 1, 1), shape=(n,))
+        types = np.ctypeslib.as_array(self.lmp.gather_atoms("type", 0, 1), shape=(n,))
+        bed = types == BED_TYPE
+        g, geo = self.config.grains, self.config.geometry
+        return bed_coverage(x.reshape(n, 3)[bed, 0], radius[bed], geo.length, g.d_min)
 
     def _all_ranks_stop(self) -> bool:
         """The stop vote: True on every rank when any rank was asked to stop."""
@@ -259,7 +271,13 @@ class HeapRun:
                 self.progress.bed = {
                     "grains": int(self._variable("n_bed")),
                     "mobile": int(self._variable("n_mobile")),
+                    **self._bed_coverage().to_dict(),
                 }
+                self._log(
+                    f"bed: {self.progress.bed['grains']} grains, largest gap "
+                    f"{self.progress.bed['largest_gap']:.3f} d, "
+                    f"{self.progress.bed['floor_holes']} holes down to the floor"
+                )
         reason = (self.progress.steady or {}).get("reason", "")
         if self.progress.outcome == "arrested":
             return "arrested", reason
@@ -509,10 +527,11 @@ def prepare_run_dir(config: SimulationConfig, run_dir: Path, force: bool) -> Non
     state = rundir.read_json(run_dir / rundir.STATE)
     if (summary or state) and not force:
         status = (summary or {}).get("status", "interrupted")
-        hint = "--resume to continue it" if status in ("interrupted", "running") else "--force"
-        raise ConfigError(
-            "--out", str(run_dir), f"holds a run with status {status}; use {hint} or --force"
-        )
+        if status in ("interrupted", "running"):
+            hint = "resume it (--resume) or start over (--force)"
+        else:
+            hint = "overwrite it with --force"
+        raise ConfigError("--out", str(run_dir), f"holds a run with status {status}; {hint}")
     for name in KNOWN_FILES:
         (run_dir / name).unlink(missing_ok=True)
     for name in rundir.BLOCK_FILES:
@@ -568,10 +587,15 @@ def run_point(
     quiet: bool = False,
     reporters: list[Reporter] | None = None,
 ) -> dict[str, Any]:
-    """Run one point into ``run_dir`` (or resume it); returns the summary."""
-    config, run_dir, resuming = plan_run(config, run_dir, resume=resume, force=force)
-    reps = reporters if reporters is not None else default_reporters(run_dir, quiet)
-    return HeapRun(config, run_dir, reps).execute(resume=resuming)
+    """Run one point into ``run_dir`` (or resume it); returns the summary.
+
+    The run directory is locked for the whole run (:func:`rundir.locked`): a second
+    writer gets :class:`~lammps_heap.errors.RunInProgress`.
+    """
+    with rundir.locked(run_dir, create=not resume):
+        config, run_dir, resuming = plan_run(config, run_dir, resume=resume, force=force)
+        reps = reporters if reporters is not None else default_reporters(run_dir, quiet)
+        return HeapRun(config, run_dir, reps).execute(resume=resuming)
 
 
 def mpi_command(ranks: int, argv: list[str]) -> tuple[list[str], dict[str, str]]:

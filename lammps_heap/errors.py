@@ -34,3 +34,21 @@ class RunError(LammpsHeapError):
     def __init__(self, message: str, lammps_message: str = "", run_dir: str | None = None):
         self.lammps_message, self.run_dir = lammps_message, run_dir
         super().__init__(message)
+
+
+class RunDirError(LammpsHeapError):
+    """A run directory cannot be used as asked (missing, not a directory, damaged)."""
+
+    def __init__(self, run_dir: str, problem: str) -> None:
+        self.run_dir, self.problem = run_dir, problem
+        super().__init__(f"{run_dir}: {problem}")
+
+
+class RunInProgress(RunDirError):
+    """Another live process holds the run directory's lock; ``pid`` is its process id
+    (None when it could not be read)."""
+
+    def __init__(self, run_dir: str, pid: int | None) -> None:
+        self.pid = pid
+        who = f"pid {pid}" if pid is not None else "pid unknown"
+        super().__init__(run_dir, f"run in progress ({who}); one writer per run directory")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import re
 from pathlib import Path
@@ -19,7 +20,7 @@ from lammps_heap.deck import (
     render_deck,
     split_stages,
 )
-from lammps_heap.errors import DeckError
+from lammps_heap.errors import ConfigError, DeckError
 
 GOLDEN = Path(__file__).parent / "data" / "golden_default_deck.lmp"
 
@@ -87,7 +88,9 @@ def test_overrides_reach_the_deck(tmp_path):
     )
     text = out.read_text()
     assert re.search(r"fix +sidewalls mobile wall/gran granular hooke .* 0\.0 1 damping", text)
-    assert re.search(r"pair_coeff +\* \* hooke .* 0\.0 0\.5 damping coeff_restitution", text)
+    assert re.search(r"pair_style +hybrid gran/hooke/history .* 0\.0 0\.5 0 gran/hooke", text)
+    # The floor's friction follows mu_g.
+    assert re.search(r"fix +floor mobile wall/gran granular hooke .* 0\.0 0\.5 damping", text)
     assert "vector 0.707106781187 -0.707106781187 0.0" in text
 
 
@@ -115,10 +118,15 @@ def test_stages_in_order_and_every_run_inside_a_stage():
 
 
 def test_contact_partial_is_the_only_source_of_the_contact_model():
-    deck = render_deck(load_config(None))
     model = "hooke 5600000 0.88 tangential linear_history 1600000 0.0"
+    granular = render_deck(load_config(None, ["material.kernel=granular"]))
     # pair_coeff, the two sidewalls (one fix) and the floor all carry the same law.
-    assert deck.count(model) == 3
+    assert granular.count(model) == 3
+    assert "pair_style      granular" in granular
+    hooke = render_deck(load_config(None))
+    # Default kernel for equal_mass: gran/hooke/history for pairs, the same walls.
+    assert hooke.count(model) == 2
+    assert "pair_style      granular" not in hooke
     templates = Path(__file__).parents[1] / "templates"
     sources = [p for p in templates.rglob("*.j2") if "linear_history" in p.read_text()]
     assert [p.name for p in sources] == ["contact.lmp.j2"]
@@ -155,3 +163,44 @@ def test_help_lists_every_subcommand(capsys):
     out = capsys.readouterr().out
     for name in ("deck", "run", "analyze", "sweep", "crosscheck", "plot"):
         assert name in out
+
+
+def test_hooke_kernel_sets_one_damping_per_contact_class():
+    deck = render_deck(load_config(None))
+    # gamma_n = 2 zeta sqrt(k_n/m_eff): m_eff = m/2 grain-grain, m for grain-bed (the
+    # mobile grain's mass against a frozen grain); zeta = 0.0406570 for e = 0.88.
+    zeta = -math.log(0.88) / math.sqrt(math.pi**2 + math.log(0.88) ** 2)
+    gg, gb = 2 * zeta * math.sqrt(2 * 5.6e6), 2 * zeta * math.sqrt(5.6e6)
+    line = _commands(deck, "pair_style")
+    words = line.split()
+    assert words[1:3] == ["hybrid", "gran/hooke/history"]
+    assert float(words[5]) == pytest.approx(gg, rel=1e-8)
+    assert float(words[12]) == pytest.approx(gb, rel=1e-8)
+    assert words[6:9] == ["0.0", "0.3", "0"] and words[13:16] == ["0.0", "0.3", "0"]
+    coeffs = _commands(deck, "pair_coeff").splitlines()
+    assert [c.split()[1:] for c in coeffs] == [
+        ["1", "1", "gran/hooke/history", "1"],
+        ["1", "2", "gran/hooke/history", "2"],
+        ["2", "2", "none"],
+    ]
+    assert "set             group bed type 2" in deck
+
+
+def test_kernel_follows_the_mass_model_and_refuses_an_inexact_choice():
+    assert load_config(None).material.resolved_kernel == "hooke_history"
+    dens = load_config(None, ["material.mass_model=constant_density"])
+    assert dens.material.resolved_kernel == "granular"
+    assert "pair_style      granular" in render_deck(dens)
+    with pytest.raises(ConfigError, match=r"material.kernel = 'hooke_history'.*equal_mass"):
+        load_config(None, ["material.mass_model=constant_density", "material.kernel=hooke_history"])
+    with pytest.raises(ConfigError, match=r"material.kernel = 'fast'.*must be one of"):
+        load_config(None, ["material.kernel=fast"])
+
+
+def test_the_floor_stays_under_the_bed_with_its_own_friction():
+    deck = render_deck(load_config(None, ["material.mu_floor=0.7"]))
+    assert "unfix           floor" not in deck
+    (floor,) = [line for line in deck.splitlines() if line.startswith("fix             floor")]
+    assert " 0.7 damping coeff_restitution yplane 0 NULL" in floor
+    # Its default follows mu_g.
+    assert load_config(None, ["material.mu_g=0.5"]).material.mu_floor == 0.5

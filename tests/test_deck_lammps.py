@@ -76,8 +76,9 @@ def test_frozen_bed_of_the_expected_size(tiny_run):
     length = config.geometry.length
     assert len(bed) == n_bed
     assert length / config.grains.d_max * 0.6 <= n_bed <= length / config.grains.d_min * 1.5
-    # Still where it was glued, at the floor.
+    # Still where it was glued, at the floor, as atom type 2; every mobile grain is type 1.
     assert (bed["y"] - bed["radius"] < config.protocol.bed_tolerance).all()
+    assert (bed["type"] == 2).all() and (final[speed > 0]["type"] == 1).all()
     # And nothing mobile is frozen by accident.
     assert (final[speed > 0]["y"] - final[speed > 0]["radius"] > -1e-3).all()
 
