@@ -7,6 +7,7 @@ Side effects (reading a run directory, writing analysis.json and profiles.csv) l
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import dataclass, field
@@ -30,6 +31,8 @@ from lammps_heap.profiles import (
 
 ANALYSIS = "analysis.json"
 PROFILES_CSV = "profiles.csv"
+DRIFT_PARTS = 3  # successive parts of the averaging window for the drift check
+DECAY_SPAN = 4.0  # d: sliding window of the local decay length of V_x (about 8 bins)
 
 
 class AnalysisError(LammpsHeapError):
@@ -53,6 +56,8 @@ class Analysis:
     creep: fits.FitResult
     mu_of_i: fits.FitResult
     balance: MomentumBalance | None = None
+    systematics: fits.CreepSystematics | None = None
+    drift: tuple[dict[str, Any], ...] = ()
     window: tuple[int, int] | None = None
     n_blocks: int = 0
     n_snapshots: int = 0
@@ -73,6 +78,9 @@ class Analysis:
             out[name] = est(self.solid_fraction, name)
         out["lambda"] = est(self.creep, "lambda")
         out["creep_window"] = list(self.creep.window) if self.creep.window else None
+        sys_ = self.systematics
+        out["lambda_systematic"] = _num(sys_.systematic) if sys_ is not None else None
+        out["creep_systematics"] = sys_.to_dict() if sys_ is not None else None
         out["h_velocity"] = est(self.flowing, "h_v")
         for name in ("mu_s", "mu_2", "I0"):
             out[name] = est(self.mu_of_i, name)
@@ -94,6 +102,7 @@ class Analysis:
                 "wall_share_y": _num(b.wall_share_y),
                 "smooth": b.smooth,
             }
+        out["drift"] = list(self.drift)
         out["window"] = list(self.window) if self.window else None
         out["n_blocks"], out["n_snapshots"] = self.n_blocks, self.n_snapshots
         out["notes"] = list(self.notes)
@@ -134,6 +143,19 @@ def fit_profiles(
     return phi_fit, flowing, creep, mu_fit
 
 
+def creep_diagnostics(
+    table: pd.DataFrame, creep: fits.FitResult
+) -> tuple[pd.DataFrame, fits.CreepSystematics | None]:
+    """The table with the local decay length of V_x (columns ``decay_length``,
+    ``decay_length_err``: 1/(d ln V_x/dy) over a sliding 4 d window) and lambda's
+    dependence on the fit window (:func:`fits.creep_systematics`)."""
+    y, vx = table["y"].to_numpy(), table["vx"].to_numpy()
+    err = table["vx_err"].to_numpy() if "vx_err" in table else None
+    decay = fits.local_decay_length(y, vx, err, span=DECAY_SPAN)
+    table = table.assign(decay_length=decay.length, decay_length_err=decay.length_err)
+    return table, fits.creep_systematics(y, vx, err, creep)
+
+
 def analyze_table(
     table: pd.DataFrame, source: str = "table", creep_window: tuple[float, float] | None = None
 ) -> Analysis:
@@ -145,7 +167,8 @@ def analyze_table(
         )
     table = table.sort_values("y").reset_index(drop=True)
     phi_fit, flowing, creep, mu_fit = fit_profiles(table, "phi", creep_window)
-    return Analysis(source, table, "phi", phi_fit, flowing, creep, mu_fit)
+    table, systematics = creep_diagnostics(table, creep)
+    return Analysis(source, table, "phi", phi_fit, flowing, creep, mu_fit, systematics=systematics)
 
 
 def cell_of(config: SimulationConfig) -> Cell:
@@ -208,12 +231,50 @@ def analyze_run_dir(
     phi_fit, flowing, creep, mu_fit = fit_profiles(profiles.table, phi_column, creep_window)
     y_surface = phi_fit["y0"].value if phi_fit.ok else None
     balance = momentum_balance(profiles, cell, y_min=fits.BED_LAYERS, y_max=y_surface)
+    table, systematics = creep_diagnostics(profiles.table, creep)
+    drift = window_drift(chunks, cell, window, snapshots, creep.window if creep.ok else None)
     return Analysis(
-        source=str(run_dir), profiles=profiles.table, phi_column=phi_column,
+        source=str(run_dir), profiles=table, phi_column=phi_column,
         solid_fraction=phi_fit, flowing=flowing, creep=creep, mu_of_i=mu_fit,
-        balance=balance, window=window, n_blocks=profiles.n_blocks,
+        balance=balance, systematics=systematics, drift=drift, window=window,
+        n_blocks=profiles.n_blocks,
         n_snapshots=profiles.n_snapshots, notes=tuple(notes),
     )  # fmt: skip
+
+
+def window_drift(
+    chunks: pd.DataFrame,
+    cell: Cell,
+    window: tuple[int, int],
+    snapshots: list[pd.DataFrame],
+    creep_window: tuple[float, float] | None,
+    parts: int = DRIFT_PARTS,
+) -> tuple[dict[str, Any], ...]:
+    """h, h_v and lambda over successive parts of the averaging window (each a whole
+    number of blocks): a steady flow gives the same values within their errors, a creep
+    zone still settling gives a lambda that drifts. lambda is fitted over the full
+    window's creep window in every part, so that only time changes."""
+    steps = np.unique(chunks["step"][(chunks["step"] > window[0]) & (chunks["step"] <= window[1])])
+    if len(steps) < 2 * parts:
+        return ()
+    edges = [window[0], *(int(steps[len(steps) * k // parts - 1]) for k in range(1, parts + 1))]
+    out = []
+    for lo, hi in itertools.pairwise(edges):
+        part_snaps = [f for f in snapshots if lo < f.attrs["step"] <= hi]
+        profiles = build_profiles(chunks, cell, (lo, hi), part_snaps or None)
+        column = "phi_disc" if part_snaps else "phi_disc_centre"
+        phi_fit, flowing, creep, _ = fit_profiles(profiles.table, column, creep_window)
+
+        def est(fit: fits.FitResult, name: str) -> dict[str, Any]:
+            if fit.ok and name in fit.params:
+                return {"value": _num(fit[name].value), "stderr": _num(fit[name].stderr)}
+            return {"value": None, "stderr": None}
+
+        out.append({
+            "window": [lo, hi], "n_blocks": profiles.n_blocks, "h": est(phi_fit, "h"),
+            "h_velocity": est(flowing, "h_v"), "lambda": est(creep, "lambda"),
+        })  # fmt: skip
+    return tuple(out)
 
 
 def write_analysis(analysis: Analysis, run_dir: str | Path) -> None:
@@ -256,6 +317,13 @@ def format_report(analysis: Analysis) -> str:
     if d["creep_window"]:
         lo, hi = d["creep_window"]
         lines.append(f"  {'creep window':34s} {lo:.3g} <= y <= {hi:.3g} d")
+    if d["creep_systematics"]:
+        parts = ", ".join(
+            f"{k} {v['value']:.3g}" for k, v in d["creep_systematics"]["variants"].items()
+        )
+        lines.append(
+            f"  {'lambda systematic (window)':34s} +- {d['lambda_systematic']:.3g} d ({parts})"
+        )
     lines += [row("mu_s", "mu_s"), row("mu_2", "mu_2"), row("I0", "I0")]
     if "momentum_balance" in d:
         mb = d["momentum_balance"]

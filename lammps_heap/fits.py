@@ -100,8 +100,11 @@ def _curve_fit(name, model, x, y, err, p0, bounds, names, window) -> FitResult:
         return _failed(name, f"the fit did not converge ({exc})", len(x), window)
     perr = np.sqrt(np.diag(pcov))
     lo, hi = np.broadcast_to(bounds[0], popt.shape), np.broadcast_to(bounds[1], popt.shape)
-    pinned = [n for n, v, a, b in zip(names, popt, lo, hi, strict=True)
-              if np.isclose(v, a, rtol=1e-6, atol=1e-9) or np.isclose(v, b, rtol=1e-6, atol=1e-9)]
+    pinned = [
+        n
+        for n, v, a, b in zip(names, popt, lo, hi, strict=True)
+        if np.isclose(v, a, rtol=1e-6, atol=1e-9) or np.isclose(v, b, rtol=1e-6, atol=1e-9)
+    ]
     if pinned:
         return _failed(name, f"not constrained by these points: {', '.join(pinned)} ran to "
                        "the edge of its allowed range", len(x), window)  # fmt: skip
@@ -269,6 +272,107 @@ def fit_creep(
         "y_ref": Estimate(lo, 0.0),
     }
     return FitResult("creep", True, params, window, len(ys), chi2 if absolute else math.nan)
+
+
+@dataclass(frozen=True)
+class LocalDecay:
+    """The local decay length of V_x against depth: ell(y) = 1 / (d ln V_x / dy), in d.
+
+    y: the centres of the bins where it could be measured; length, length_err: ell and
+    its standard error; span: the width of the sliding window (d) over which
+    d ln V_x / dy is the slope of a weighted straight line. NaN where V_x <= 0 or the
+    window holds fewer than 3 usable bins or the slope is not positive.
+    """
+
+    y: np.ndarray
+    length: np.ndarray
+    length_err: np.ndarray
+    span: float
+
+
+def local_decay_length(
+    y: np.ndarray, vx: np.ndarray, vx_err: np.ndarray | None = None, span: float = 3.0
+) -> LocalDecay:
+    """ell(y) = 1 / (d ln V_x/dy) from weighted straight-line fits of ln V_x (errors
+    sigma_V/V) over a sliding window of ``span`` d centred on each bin. A single
+    exponential V_x ~ exp(y/lambda) gives ell = lambda at every depth; a creep profile
+    that is not one exponential shows ell drifting with depth (shared/notes/physics.md:
+    on the 34-degree reference point ell grows towards the flowing layer)."""
+    y, vx = np.asarray(y, float), np.asarray(vx, float)
+    err = None if vx_err is None else np.asarray(vx_err, float)
+    length = np.full_like(y, np.nan)
+    length_err = np.full_like(y, np.nan)
+    usable = (vx > 0) & np.isfinite(vx)
+    if err is not None:
+        usable &= np.isfinite(err) & (err > 0)
+    for k, yc in enumerate(y):
+        sel = usable & (np.abs(y - yc) <= span / 2 + 1e-9)
+        if sel.sum() < 3:
+            continue
+        ys, logv = y[sel] - yc, np.log(vx[sel])
+        w = np.ones_like(ys) if err is None else (vx[sel] / err[sel]) ** 2
+        design = np.column_stack([np.ones_like(ys), ys])
+        cov = np.linalg.inv(design.T @ (design * w[:, None]))
+        _, b = cov @ (design.T @ (w * logv))
+        if err is None:
+            resid = logv - design @ (cov @ (design.T @ (w * logv)))
+            cov = cov * float(resid @ resid) / max(1, len(ys) - 2)
+        if b > 0:
+            length[k] = 1.0 / b
+            length_err[k] = math.sqrt(cov[1, 1]) / b**2
+    return LocalDecay(y, length, length_err, span)
+
+
+@dataclass(frozen=True)
+class CreepSystematics:
+    """lambda by the window rule and over parts of its window (lengths in d).
+
+    rule: the fit over the rule's window [lo, hi]; variants: name -> the fit over
+    ``lower half`` [lo, mid], ``upper half`` [mid, hi] and ``central two thirds``;
+    systematic: half the range of lambda over the rule and its variants, the error the
+    choice of window makes (beside the statistical stderr of ``rule``).
+    """
+
+    rule: Estimate
+    window: tuple[float, float]
+    variants: dict[str, Estimate]
+    systematic: float
+
+    def to_dict(self) -> dict:
+        return {
+            "lambda": self.rule.to_dict(),
+            "window": list(self.window),
+            "variants": {k: v.to_dict() for k, v in self.variants.items()},
+            "systematic": self.systematic,
+        }
+
+
+def creep_systematics(
+    y: np.ndarray, vx: np.ndarray, vx_err: np.ndarray | None, creep: FitResult
+) -> CreepSystematics | None:
+    """How much lambda depends on the fit window: the fit of ``creep`` (the rule's window)
+    against fits over its lower half, its upper half and its central two thirds. None when
+    ``creep`` failed or a part holds too few points for a fit."""
+    if not creep.ok or creep.window is None:
+        return None
+    lo, hi = creep.window
+    mid, third = 0.5 * (lo + hi), (hi - lo) / 6
+    variants = {}
+    for name, part in (
+        ("lower half", (lo, mid)),
+        ("upper half", (mid, hi)),
+        ("central two thirds", (lo + third, hi - third)),
+    ):
+        fit = fit_creep(y, vx, vx_err, window=part)
+        if fit.ok:
+            variants[name] = fit["lambda"]
+    values = [creep["lambda"].value, *(v.value for v in variants.values())]
+    return CreepSystematics(
+        rule=creep["lambda"],
+        window=(lo, hi),
+        variants=variants,
+        systematic=0.5 * (max(values) - min(values)),
+    )
 
 
 # ------------------------------------------------------------------ rheology

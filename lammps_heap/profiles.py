@@ -166,8 +166,14 @@ def disc_fraction_snapshots(
 
 
 def read_snapshots(path: str | Path, first_step: int, last_step: int) -> list[pd.DataFrame]:
-    """Per-grain snapshots of a dump with first_step < step <= last_step."""
-    return [frame for step, frame in iter_dump(path) if first_step < step <= last_step]
+    """Per-grain snapshots of a dump with first_step < step <= last_step (each frame's
+    step in ``frame.attrs["step"]``)."""
+    frames = []
+    for step, frame in iter_dump(path):
+        if first_step < step <= last_step:
+            frame.attrs["step"] = step
+            frames.append(frame)
+    return frames
 
 
 @dataclass(frozen=True)

@@ -89,6 +89,13 @@ def test_run_directory_analysis_text_and_json(tiny_run, capsys):
         "sigma_yy_predicted",
     } <= set(table.columns)
     assert json.loads((out / "analysis.json").read_text())["window"] == [180000, 220000]
+    assert {"decay_length", "decay_length_err"} <= set(table.columns)
+    assert "lambda_systematic" in doc and "creep_systematics" in doc
+    # The drift check cuts the window into three successive parts of whole blocks.
+    drift = doc["drift"]
+    assert [p["window"] for p in drift] == [[180000, 192000], [192000, 206000], [206000, 220000]]
+    assert [p["n_blocks"] for p in drift] == [6, 7, 7]
+    assert all(p["h"]["value"] is not None for p in drift)
     # Momentum balance: averaged over the pile, the stresses carry the weight minus what
     # the sidewalls take, which is some but not all of it.
     mb = doc["momentum_balance"]

@@ -175,10 +175,50 @@ def test_independent_replicas_combine_as_such():
 
     rng = np.random.default_rng(4)
     truth, se = 2.0, 0.3
-    tables = [pd.DataFrame({"y": [0.25, 0.75], "vx": truth + rng.normal(0, se, 2),
-                            "vx_err": [se, se]}) for _ in range(400)]
+    tables = [
+        pd.DataFrame({"y": [0.25, 0.75], "vx": truth + rng.normal(0, se, 2), "vx_err": [se, se]})
+        for _ in range(400)
+    ]
     both = combine_replicas(tables)
     assert both["vx_err"].tolist() == pytest.approx([se / 20, se / 20])
     assert abs(both["vx"] - truth).max() < 4 * se / 20
     with pytest.raises(ValueError, match="share their bins"):
         combine_replicas([tables[0], tables[1].assign(y=[0.3, 0.8])])
+
+
+def test_local_decay_length_of_one_exponential_is_lambda_at_every_depth():
+    rng = np.random.default_rng(3)
+    y, v, err, _ = _creep_case(rng, lam=2.5)
+    decay = fits.local_decay_length(y, v, err, span=4.0)
+    creep = (y > 3) & (y < 22)
+    ell, ell_err = decay.length[creep], decay.length_err[creep]
+    assert np.isfinite(ell).all()
+    pulls = (ell - 2.5) / ell_err
+    # Neighbouring windows share bins, so pulls are correlated; still centred on 0, O(1).
+    assert abs(np.mean(pulls)) < 1.0 and np.std(pulls) < 2.0
+    assert np.median(ell) == pytest.approx(2.5, rel=0.05)
+
+
+def test_local_decay_length_follows_a_changing_lambda():
+    # Two exponentials joined at y = 12: lambda 1.5 below, 4 above (no noise).
+    y = np.arange(0.25, 24, 0.5)
+    log_v = np.where(y < 12, y / 1.5, 12 / 1.5 + (y - 12) / 4.0)
+    decay = fits.local_decay_length(y, np.exp(log_v - 20), None, span=3.0)
+    assert decay.length[(y > 3) & (y < 10)] == pytest.approx(1.5, rel=1e-6)
+    assert decay.length[(y > 14) & (y < 22)] == pytest.approx(4.0, rel=1e-6)
+
+
+def test_creep_systematics_is_small_for_one_exponential_and_large_for_two():
+    rng = np.random.default_rng(4)
+    y, v, err, ys = _creep_case(rng, lam=2.5)
+    single = fits.creep_systematics(y, v, err, fits.fit_creep(y, v, err, y_surface=ys))
+    assert set(single.variants) == {"lower half", "upper half", "central two thirds"}
+    assert single.systematic < 3 * single.rule.stderr + 0.1
+    y = np.arange(0.25, 30, 0.5)
+    v = np.exp(np.where(y < 12, y / 1.5, 12 / 1.5 + (y - 12) / 4.0) - 20)
+    double = fits.creep_systematics(y, v, 0.05 * v, fits.fit_creep(y, v, 0.05 * v, (2.0, 22.0)))
+    assert double.variants["lower half"].value == pytest.approx(1.5, rel=0.02)
+    assert double.variants["upper half"].value == pytest.approx(4.0, rel=0.02)
+    assert double.systematic > 1.0
+    failed = fits.FitResult("creep", False, reason="x")
+    assert fits.creep_systematics(y, v, None, failed) is None
