@@ -1,0 +1,329 @@
+"""Benchmarks of lammps-heap, run by hand (not in CI); results go to benchmarks/results/.
+
+    python benchmarks/bench.py kernels  [--steps N] [--repeats R]   the heap deck's kernels
+    python benchmarks/bench.py wrapper  [--steps N]                 lammps-heap run vs lmp -in
+    python benchmarks/bench.py analysis                             reading and fitting a run
+    python benchmarks/bench.py sweep                                quick sweep, 1 vs 2 workers
+
+The machines are shared and noisy, so every figure is a ratio against a baseline measured
+in the same invocation, the variants interleaved (A B C A B C ...) and the median taken.
+LAMMPS's own timing breakdown (Pair, Neigh, Comm, Output, Modify, Other; seconds of the
+timed run) comes from the log of each timed run.
+
+``kernels`` needs a dense flowing heap: it makes one per mass model the first time (the
+package's deck, 1500 grains at 40 degrees: settle 4e5, flow 2.5e5 steps, ~2-4 minutes) in
+benchmarks/work/ and then times every variant from that same restart: the deck of each
+kernel (material.kernel) read back onto the restart the way the engine resumes a run,
+and a 3D chute-flow reference with pair gran/hooke/history (benchmarks/chute.lmp, the
+style of LAMMPS's bench/in.chute) as the kernel's upper reference in Matom-step/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import lammps_heap  # first: it preloads the MPI library the lammps module needs
+
+HERE = Path(__file__).resolve().parent
+WORK = HERE / "work"
+RESULTS = HERE / "results"
+SECTIONS = ("Pair", "Neigh", "Comm", "Output", "Modify", "Other")
+STATE_SETTINGS = [
+    "grains.count=1500", "protocol.theta=40", "protocol.settle_steps=400000",
+    "protocol.transient_steps=250000", "protocol.average_steps=50000",
+    "protocol.restart_every=0", "steady.mode=fixed", "steady.max_transient_steps=250000",
+    "output.dump_every=0",
+]  # fmt: skip
+
+
+def timing_breakdown(log_text: str) -> dict[str, float]:
+    """Seconds per section of the last ``MPI task timing breakdown`` of a LAMMPS log."""
+    block = log_text.rsplit("MPI task timing breakdown", 1)[-1]
+    out = {}
+    for name in SECTIONS:
+        m = re.search(rf"^{name}\s*\|\s*(?:[\d.e+-]+\s*\|\s*)?([\d.e+-]+)", block, re.M)
+        if m:
+            out[name] = float(m.group(1))
+    return out
+
+
+def machine() -> dict[str, str]:
+    try:
+        from importlib.metadata import version
+
+        lmp_version = version("lammps")
+    except Exception:  # pragma: no cover
+        lmp_version = "unknown"
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "host": platform.node(),
+        "cpu": cpu,
+        "python": platform.python_version(),
+        "lammps": lmp_version,
+        "lammps_heap": lammps_heap.__version__,
+    }
+
+
+def save(name: str, data: dict) -> Path:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / f"{name}.json"
+    path.write_text(json.dumps({"machine": machine(), **data}, indent=1) + "\n")
+    print(f"wrote {path}")
+    return path
+
+
+# ------------------------------------------------------------------ kernels
+def dense_state(mass_model: str) -> Path:
+    """The final restart of a dense flowing heap of this mass model (made if missing)."""
+    from lammps_heap import engine
+    from lammps_heap.config import load_config
+
+    run_dir = WORK / f"state-{mass_model}"
+    restart = run_dir / "final.restart"
+    if restart.exists():
+        return restart
+    print(f"making the dense flowing state for {mass_model} in {run_dir} (a few minutes)")
+    config = load_config(None, [*STATE_SETTINGS, f"material.mass_model={mass_model}"])
+    summary = engine.run_point(config, run_dir, force=True, quiet=True, reporters=[])
+    if summary["status"] != "done":
+        raise SystemExit(f"state run ended {summary['status']}: {summary['message']}")
+    return restart
+
+
+def restart_commands(config) -> list[str]:
+    """The commands that put a deck's definitions (contact law, walls, fixes, computes,
+    profile sampling) onto a restart of the tilted heap: those the engine replays when it
+    resumes a run in the measure stage."""
+    from lammps_heap.deck import render_deck, split_stages
+    from lammps_heap.engine import REPLAY_COMMANDS, deck_commands
+
+    stages = split_stages(render_deck(config))
+    commands = []
+    for name in ("build", "settle", "glue", "tilt", "flow", "measure"):
+        for command in deck_commands(stages[name]):
+            if command.split()[0] in REPLAY_COMMANDS:
+                commands.append(command)
+    return commands
+
+
+def time_lammps(setup: list[str], steps: int, log: Path, warmup: int = 1000) -> dict:
+    """Run ``setup``, ``warmup`` steps, then ``steps`` timed: steps/s and the breakdown."""
+    from lammps import lammps  # loadable: importing lammps_heap preloaded libmpi
+
+    cwd = os.getcwd()
+    os.chdir(log.parent)  # the deck's own output files (profiles.dat, ...) land in WORK
+    lmp = lammps(cmdargs=["-log", str(log), "-screen", "none", "-nocite"])
+    try:
+        for command in setup:
+            lmp.command(command)
+        lmp.command(f"run {warmup}")
+        t0 = time.perf_counter()
+        lmp.command(f"run {steps}")
+        wall = time.perf_counter() - t0
+        natoms = int(lmp.get_natoms())
+    finally:
+        lmp.close()
+        os.chdir(cwd)
+    return {
+        "steps_per_s": steps / wall,
+        "matom_steps_per_s": natoms * steps / wall / 1e6,
+        "atoms": natoms,
+        "breakdown_s": timing_breakdown(log.read_text()),
+    }
+
+
+def kernel_variants() -> dict[str, list[str]]:
+    """Variant name -> its setup commands."""
+    from lammps_heap.config import load_config
+
+    variants = {}
+    for model, kernels in (("equal_mass", ("granular", "hooke_history")),
+                           ("constant_density", ("granular",))):  # fmt: skip
+        restart = dense_state(model)
+        for kernel in kernels:
+            config = load_config(
+                None, [*STATE_SETTINGS, f"material.mass_model={model}", f"material.kernel={kernel}"]
+            )
+            variants[f"{model}/{kernel}"] = [f"read_restart {restart}", *restart_commands(config)]
+    chute = (HERE / "chute.lmp").read_text().splitlines()
+    variants["chute reference (3D, gran/hooke/history)"] = [
+        line for line in chute if line.strip() and not line.lstrip().startswith("#")
+    ]
+    return variants
+
+
+def bench_kernels(steps: int, repeats: int) -> dict:
+    variants = kernel_variants()
+    WORK.mkdir(exist_ok=True)
+    runs: dict[str, list[dict]] = {name: [] for name in variants}
+    for r in range(repeats):
+        for name, setup in variants.items():
+            log = WORK / ("kernel-" + re.sub(r"\W+", "_", name) + ".log")
+            # the chute reference settles from a lattice: time it after that warm-up
+            warmup = 5000 if name.startswith("chute") else 1000
+            res = time_lammps(setup, steps, log, warmup=warmup)
+            runs[name].append(res)
+            print(f"[{r + 1}/{repeats}] {name:45s} {res['steps_per_s']:8.0f} steps/s  "
+                  + "  ".join(f"{k} {v:.2f}" for k, v in res["breakdown_s"].items()),
+                  flush=True)  # fmt: skip
+    base = statistics.median(x["steps_per_s"] for x in runs["equal_mass/granular"])
+    table = {}
+    for name, results in runs.items():
+        sps = statistics.median(x["steps_per_s"] for x in results)
+        table[name] = {
+            "steps_per_s_median": sps,
+            "steps_per_s_all": [x["steps_per_s"] for x in results],
+            "ratio_to_equal_mass_granular": sps / base,
+            "matom_steps_per_s_median": statistics.median(
+                x["matom_steps_per_s"] for x in results
+            ),
+            "breakdown_s_median": {
+                k: statistics.median(x["breakdown_s"].get(k, 0.0) for x in results)
+                for k in SECTIONS
+            },
+            "atoms": results[0]["atoms"],
+        }
+    print(f"\nratios to equal_mass/granular (median of {repeats}, {steps} steps each):")
+    for name, row in table.items():
+        print(f"  {name:45s} {row['ratio_to_equal_mass_granular']:5.2f}x  "
+              f"({row['steps_per_s_median']:.0f} steps/s, "
+              f"{row['matom_steps_per_s_median']:.2f} Matom-step/s)")  # fmt: skip
+    return {"steps": steps, "repeats": repeats, "variants": table}
+
+
+# ------------------------------------------------------------------ wrapper
+def bench_wrapper(steps: int) -> dict:
+    """The same deck and steps through ``lammps-heap run`` (chunked runs, monitoring,
+    steady checks off: steady.mode = fixed) and through a stock ``lmp -in deck.lmp``."""
+    from lammps_heap.config import load_config
+    from lammps_heap.deck import write_deck
+
+    settings = ["grains.count=1000", "protocol.theta=34", f"protocol.settle_steps={steps}",
+                f"protocol.transient_steps={steps}", f"protocol.average_steps={steps}",
+                "protocol.restart_every=0", "steady.mode=fixed",
+                f"steady.max_transient_steps={steps}"]  # fmt: skip
+    config = load_config(None, settings)
+    WORK.mkdir(exist_ok=True)
+    lmp_dir = WORK / "wrapper-lmp"
+    lmp_dir.mkdir(exist_ok=True)
+    deck = write_deck(config, lmp_dir / "deck.lmp")
+    lmp = Path(sys.executable).parent / "lmp"
+    out: dict[str, list[float]] = {"lmp -in": [], "lammps-heap run": []}
+    for _ in range(2):
+        t0 = time.perf_counter()
+        subprocess.run([str(lmp), "-in", str(deck)], cwd=lmp_dir, check=True,
+                       capture_output=True)  # fmt: skip
+        out["lmp -in"].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-m", "lammps_heap", "run", "--out", str(WORK / "wrapper-run"),
+             "--force", "--quiet", *[w for s in settings for w in ("--set", s)]],
+            check=True, capture_output=True,
+        )  # fmt: skip
+        out["lammps-heap run"].append(time.perf_counter() - t0)
+    med = {k: statistics.median(v) for k, v in out.items()}
+    overhead = med["lammps-heap run"] / med["lmp -in"] - 1
+    print(f"lmp -in {med['lmp -in']:.1f} s, lammps-heap run {med['lammps-heap run']:.1f} s: "
+          f"overhead {overhead:+.1%} ({3 * steps} steps, 1000 grains)")  # fmt: skip
+    return {"steps_total": 3 * steps, "wall_s": out, "overhead": overhead}
+
+
+# ------------------------------------------------------------------ analysis
+def bench_analysis() -> dict:
+    """Reading and fitting one run directory; reading its snapshots per frame and grain."""
+    from lammps_heap import analysis
+    from lammps_heap.profiles import read_snapshots
+
+    run_dir = WORK / "state-equal_mass"
+    if not (run_dir / "profiles.dat").exists():
+        dense_state("equal_mass")
+    # the state run has no snapshots; make a short one with snapshots for the reader
+    snap_dir = WORK / "analysis-run"
+    if not (snap_dir / "grains.dump").exists():
+        from lammps_heap import engine
+        from lammps_heap.config import load_config
+
+        config = load_config(None, ["grains.count=1000", "protocol.settle_steps=100000",
+                                    "protocol.transient_steps=50000",
+                                    "protocol.average_steps=200000", "protocol.restart_every=0",
+                                    "steady.mode=fixed", "steady.max_transient_steps=50000",
+                                    "output.dump_every=5000"])  # fmt: skip
+        engine.run_point(config, snap_dir, force=True, quiet=True, reporters=[])
+    t0 = time.perf_counter()
+    result = analysis.analyze_run_dir(snap_dir)
+    analyse_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    frames = read_snapshots(snap_dir / "grains.dump", 0, 10**12)
+    read_s = time.perf_counter() - t0
+    grains = sum(len(f) for f in frames)
+    print(f"analyze_run_dir: {analyse_s:.2f} s ({result.n_blocks} blocks, "
+          f"{result.n_snapshots} snapshots); snapshots: {len(frames)} frames in "
+          f"{read_s:.2f} s, {read_s / len(frames) * 1e3:.1f} ms/frame, "
+          f"{read_s / grains * 1e6:.2f} us/grain")  # fmt: skip
+    return {"analyze_run_dir_s": analyse_s, "n_blocks": result.n_blocks,
+            "n_snapshots": result.n_snapshots, "snapshot_frames": len(frames),
+            "snapshot_read_s": read_s, "us_per_grain": read_s / grains * 1e6}  # fmt: skip
+
+
+# ------------------------------------------------------------------ sweep scaling
+def bench_sweep() -> dict:
+    """The quick sweep (examples/sweep-quick.toml) with 1 and with 2 workers."""
+    root = HERE.parent
+    out: dict[str, float] = {}
+    for workers in (1, 2):
+        store = WORK / f"sweep-quick-{workers}"
+        subprocess.run(["rm", "-rf", str(store)], check=True)
+        t0 = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-m", "lammps_heap", "sweep", str(root / "examples/sweep-quick.toml"),
+             "--out", str(store), "--workers", str(workers), "--quiet"],
+            check=True, capture_output=True,
+        )  # fmt: skip
+        out[f"{workers} workers"] = time.perf_counter() - t0
+        print(f"{workers} workers: {out[f'{workers} workers']:.0f} s", flush=True)
+    speedup = out["1 workers"] / out["2 workers"]
+    print(f"speed-up with 2 workers: {speedup:.2f}x")
+    return {"wall_s": out, "speedup": speedup}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="what", required=True)
+    k = sub.add_parser("kernels")
+    k.add_argument("--steps", type=int, default=20000)
+    k.add_argument("--repeats", type=int, default=3)
+    w = sub.add_parser("wrapper")
+    w.add_argument("--steps", type=int, default=200000)
+    sub.add_parser("analysis")
+    sub.add_parser("sweep")
+    args = parser.parse_args(argv)
+    if args.what == "kernels":
+        save("kernels", bench_kernels(args.steps, args.repeats))
+    elif args.what == "wrapper":
+        save("wrapper", bench_wrapper(args.steps))
+    elif args.what == "analysis":
+        save("analysis", bench_analysis())
+    else:
+        save("sweep", bench_sweep())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
