@@ -155,6 +155,14 @@ def test_unknown_key_in_a_file_is_rejected(tmp_path):
 
 
 def test_dataclasses_validate_when_built_directly():
+    from lammps_heap.config import Geometry, Grains, Material
+
     with pytest.raises(ConfigError, match=r"geometry\.gap"):
         config_from_dict({"geometry": {"gap": 1.0}})
-    assert isinstance(SimulationConfig(), SimulationConfig)
+    # Built in Python, without the TOML loader, the same rules hold.
+    with pytest.raises(ConfigError, match=r"geometry\.gap"):
+        SimulationConfig(grains=Grains(d_max=1.5), geometry=Geometry(gap=1.4))
+    with pytest.raises(ConfigError, match=r"material\.mu_w"):
+        Material(mu_w=-0.1)
+    # The defaults built directly are the loader's defaults.
+    assert SimulationConfig() == load_config(None)

@@ -1,0 +1,289 @@
+"""The validation study (issue: the paper's Figure 4): every point of the committed sweep
+stores in one table, the relations across points and the paper's figures.
+
+    python validation/study.py [STORE ...] [--out validation/results/study]
+
+STORE: sweep store directories (default: every validation/store/*/ with an index.json).
+Reads each finished point's point.json, config.toml, summary.json, analysis.json,
+profiles.csv and monitor.csv (the small files the stores commit); runs nothing.
+
+Writes into --out:
+  points.csv     one row per point: parameters, status, h (tanh) and h_v (velocity),
+                 lambda with its statistical and window (systematic) errors, phi0, y0,
+                 the flow rate over the averaging window, the granular temperature at the
+                 free surface, the steady start, drift of lambda, cost
+  relations.csv  per friction pair: lambda vs h and lambda vs h_v (affine, weighted by
+                 the statistical error of lambda), l_nu vs tan(theta)
+  figures/       fig2_solid_fraction_*, fig3_velocity_*, fig4a_lambda_vs_h,
+                 fig4b_lambda_vs_h, fig5_mu_of_i, thickness_vs_theta, decay_length_*
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from lammps_heap import fits, plots
+
+HERE = Path(__file__).resolve().parent
+FLOWING = ("done",)
+
+
+def _value(doc: dict, key: str) -> tuple[float, float]:
+    entry = doc.get(key) or {}
+    v, e = entry.get("value"), entry.get("stderr")
+    return (math.nan if v is None else float(v)), (math.nan if e is None else float(e))
+
+
+def point_row(path: Path) -> dict | None:
+    """One point's row, or None when the directory holds no configuration."""
+    if not (path / "config.toml").exists():
+        return None
+    config = tomllib.loads((path / "config.toml").read_text())
+    summary = _json(path / "summary.json")
+    doc = _json(path / "analysis.json")
+    row: dict = {
+        "store": path.parent.parent.name,
+        "hash": path.name,
+        "theta": config["protocol"]["theta"],
+        "mu_g": config["material"]["mu_g"],
+        "mu_w": config["material"]["mu_w"],
+        "gap": config["geometry"]["gap"],
+        "d_max": config["grains"]["d_max"],
+        "count": config["grains"]["count"],
+        "mass_model": config["material"]["mass_model"],
+        "kernel": config["material"].get("kernel", "granular"),
+        "seed": config["protocol"]["seed"],
+        "status": summary.get("status", "pending"),
+    }
+    for key in ("phi0", "y0", "l_nu", "h", "lambda", "h_velocity", "mu_s", "mu_2", "I0"):
+        row[key], row[f"{key}_err"] = _value(doc, key)
+    row["lambda_sys"] = doc.get("lambda_systematic") or math.nan
+    window = doc.get("creep_window") or [math.nan, math.nan]
+    row["creep_lo"], row["creep_hi"] = window
+    drift = [(_value(p, "lambda")[0]) for p in doc.get("drift") or []]
+    row["lambda_drift"] = ";".join(f"{v:.3g}" for v in drift)
+    steps = summary.get("steps") or {}
+    averaging = steps.get("averaging_window")
+    row["tilt_step"] = steps.get("tilt")
+    row["window_start"], row["window_end"] = averaging or (math.nan, math.nan)
+    row["steady_start"] = (summary.get("steady") or {}).get("start_step")
+    row["rms_speed"] = (summary.get("steady") or {}).get("rms_speed", math.nan)
+    row["bed_grains"] = (summary.get("bed") or {}).get("grains")
+    row["bed_largest_gap"] = (summary.get("bed") or {}).get("largest_gap")
+    timings = summary.get("timings") or {}
+    row["wall_time_h"] = timings.get("wall_time_s", math.nan) / 3600
+    row["steps_per_s"] = timings.get("steps_per_s", math.nan)
+    row["flow_rate"], row["flow_rate_err"] = _flow_rate(path / "monitor.csv", averaging)
+    row["surface_temperature"] = _surface_temperature(path / "profiles.csv", row["y0"])
+    return row
+
+
+def _json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return {}
+
+
+def _flow_rate(path: Path, window) -> tuple[float, float]:
+    """Mean flow rate sum(m v_x)/L over the averaging window, m sqrt(g/d), with the error
+    of the mean from pymbar's statistical inefficiency."""
+    if not path.exists() or not window:
+        return math.nan, math.nan
+    from lammps_heap.profiles import mean_and_error
+
+    m = pd.read_csv(path)
+    q = m["flow_rate"][(m["step"] > window[0]) & (m["step"] <= window[1])].to_numpy()
+    if len(q) < 4:
+        return math.nan, math.nan
+    mean, err = mean_and_error(q[:, None])
+    return float(mean[0]), float(err[0])
+
+
+def _surface_temperature(path: Path, y0: float) -> float:
+    """Granular temperature (1/3 of the mean square velocity fluctuation, g d) at the
+    free surface y0 (interpolated between bins)."""
+    if not path.exists() or not math.isfinite(y0):
+        return math.nan
+    t = pd.read_csv(path)
+    if "temperature" not in t:
+        return math.nan
+    return float(np.interp(y0, t["y"], t["temperature"]))
+
+
+def collect(stores: list[Path]) -> pd.DataFrame:
+    rows = []
+    for store in stores:
+        for path in sorted((store / "points").glob("*")):
+            row = point_row(path)
+            if row is not None:
+                rows.append(row)
+    table = pd.DataFrame(rows)
+    return table.sort_values(["mu_g", "mu_w", "gap", "theta"]).reset_index(drop=True)
+
+
+def relations(table: pd.DataFrame) -> pd.DataFrame:
+    """Affine fits per friction pair (and gap) over the flowing points."""
+    rows = []
+    flowing = table[table["status"].isin(FLOWING)]
+    for (mu_g, mu_w, gap), part in flowing.groupby(["mu_g", "mu_w", "gap"]):
+        part = part.assign(tan_theta=np.tan(np.radians(part["theta"])))
+        for name, x, y, err in (
+            ("lambda_vs_h", "h", "lambda", "lambda_err"),
+            ("lambda_vs_h_velocity", "h_velocity", "lambda", "lambda_err"),
+            ("l_nu_vs_tan_theta", "tan_theta", "l_nu", "l_nu_err"),
+        ):
+            good = part[np.isfinite(part[x]) & np.isfinite(part[y]) & (part[err] > 0)]
+            fit = fits.fit_line(good[x], good[y], good[err])
+            row = {"relation": name, "mu_g": mu_g, "mu_w": mu_w, "gap": gap,
+                   "n_points": len(good)}  # fmt: skip
+            if fit.ok:
+                row.update(slope=fit["slope"].value, slope_err=fit["slope"].stderr,
+                           intercept=fit["intercept"].value,
+                           intercept_err=fit["intercept"].stderr,
+                           chi2_reduced=fit.chi2_reduced,
+                           x_min=float(good[x].min()), x_max=float(good[x].max()))  # fmt: skip
+            else:
+                row["reason"] = fit.reason
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+# ------------------------------------------------------------------ figures
+def _figure(ncols: int = 1, size=(5.5, 4.5)):
+    fig = Figure(figsize=(size[0] * ncols, size[1]), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig, [fig.add_subplot(1, ncols, k + 1) for k in range(ncols)]
+
+
+def _save(fig: Figure, out: Path, name: str) -> None:
+    (out / "figures").mkdir(parents=True, exist_ok=True)
+    for ext in ("png", "pdf"):
+        fig.savefig(out / "figures" / f"{name}.{ext}", dpi=130)
+
+
+def _series(table: pd.DataFrame, stores: dict[str, Path]) -> list[plots.ProfileSeries]:
+    out = []
+    for _, row in table.iterrows():
+        path = stores[row["store"]] / "points" / row["hash"]
+        if not (path / "profiles.csv").exists() or not (path / "analysis.json").exists():
+            continue
+        out.append(plots.ProfileSeries(
+            label=rf"$\theta = {row['theta']:g}^\circ$", name=f"{row['theta']:g} deg",
+            theta=float(row["theta"]), profiles=pd.read_csv(path / "profiles.csv"),
+            analysis=_json(path / "analysis.json"),
+        ))  # fmt: skip
+    return out
+
+
+def _pair(mu_g: float, mu_w: float) -> str:
+    return f"mu_g{mu_g:g}_mu_w{mu_w:g}"
+
+
+def figures(table: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out: Path):
+    notes: list[str] = []
+    default_gap = table["gap"].mode().iloc[0] if len(table) else 1.32
+    base = table[(table["status"].isin(FLOWING)) & (np.isclose(table["gap"], default_gap))]
+    for (mu_g, mu_w), part in base.groupby(["mu_g", "mu_w"]):
+        series = _series(part, stores)
+        if not series:
+            continue
+        fig, (a, b, c) = _figure(3)
+        plots.plot_solid_fraction(series, ax=a, notes=notes)
+        plots.plot_velocity(series, ax=b, notes=notes)
+        for s, color in zip(series, plots._colors(len(series)), strict=True):
+            t = s.profiles
+            if "decay_length" in t:
+                ok = np.isfinite(t["decay_length"]) & (t["decay_length"] < 50)
+                c.errorbar(t["decay_length"][ok], t["y"][ok], xerr=t["decay_length_err"][ok],
+                           fmt=".-", ms=3, lw=0.8, elinewidth=0.5, color=color,
+                           label=s.label)  # fmt: skip
+        c.set(xlabel=r"local decay length $1/(d \ln V_x/dy)$ / d", ylabel="y/d", xlim=(0, 20))
+        c.legend(fontsize="x-small", frameon=False)
+        fig.suptitle(rf"$\mu_g = {mu_g:g}$, $\mu_w = {mu_w:g}$")
+        _save(fig, out, f"profiles_{_pair(mu_g, mu_w)}")
+        fig, (ax,) = _figure()
+        plots.plot_mu_of_i(series, ax=ax, notes=notes)
+        ax.set_title(rf"$\mu_g = {mu_g:g}$, $\mu_w = {mu_w:g}$")
+        _save(fig, out, f"mu_of_i_{_pair(mu_g, mu_w)}")
+    # Fig. 4 (a) mu_g = 0.3, series in mu_w; (b) mu_w = 1, series in mu_g; lambda against
+    # both thicknesses.
+    panels = (("fig4a", "mu_g", 0.3, "mu_w"), ("fig4b", "mu_w", 1.0, "mu_g"))
+    for tag, fixed, value, other in panels:
+        part = base[np.isclose(base[fixed], value)]
+        fig, axes = _figure(2)
+        for (key, sub), color in zip(part.groupby(other), plots._colors(part[other].nunique()),
+                                     strict=False):  # fmt: skip
+            for ax, x in zip(axes, ("h", "h_velocity"), strict=True):
+                good = sub[np.isfinite(sub[x]) & np.isfinite(sub["lambda"])]
+                total = np.hypot(good["lambda_err"], good["lambda_sys"].fillna(0))
+                ax.errorbar(good[x], good["lambda"], yerr=total, xerr=good[f"{x}_err"].fillna(0),
+                            fmt="o", ms=4, capsize=2, color=color,
+                            label=rf"${other.replace('_', '_')} = {key:g}$")  # fmt: skip
+                r = rel[(rel["relation"] == ("lambda_vs_" + x)) & np.isclose(rel[fixed], value)
+                        & np.isclose(rel[other], key)]  # fmt: skip
+                if len(r) and np.isfinite(r.iloc[0].get("slope", math.nan)):
+                    r = r.iloc[0]
+                    xs = np.linspace(r["x_min"], r["x_max"], 20)
+                    ax.plot(xs, r["slope"] * xs + r["intercept"], "-", lw=1, color=color)
+        xlabels = ("h = 2 l_nu (tanh of phi) / d", "h_v (from V_x) / d")
+        for ax, xl in zip(axes, xlabels, strict=True):
+            ax.set(xlabel=xl, ylabel=r"$\lambda$ / d", title=f"{fixed} = {value:g}")
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize="small", frameon=False)
+        _save(fig, out, f"{tag}_lambda_vs_h")
+    fig, axes = _figure(2)
+    for (mu_w, sub), color in zip(base.groupby("mu_w"), plots._colors(base["mu_w"].nunique()),
+                                  strict=False):  # fmt: skip
+        axes[0].errorbar(sub["theta"], sub["h"], yerr=sub["h_err"], fmt="o-", color=color,
+                         label=f"h (tanh), mu_w = {mu_w:g}")  # fmt: skip
+        axes[0].plot(sub["theta"], sub["h_velocity"], "s--", color=color,
+                     label=f"h_v (velocity), mu_w = {mu_w:g}")  # fmt: skip
+        axes[1].errorbar(sub["theta"], sub["lambda"], yerr=np.hypot(sub["lambda_err"],
+                         sub["lambda_sys"].fillna(0)), fmt="o-", color=color,
+                         label=f"mu_w = {mu_w:g}")  # fmt: skip
+    axes[0].set(xlabel=r"$\theta$ (degrees)", ylabel="thickness / d")
+    axes[1].set(xlabel=r"$\theta$ (degrees)", ylabel=r"$\lambda$ / d")
+    for ax in axes:
+        ax.legend(fontsize="x-small", frameon=False)
+    _save(fig, out, "thickness_vs_theta")
+    return notes
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("stores", nargs="*", type=Path)
+    parser.add_argument("--out", type=Path, default=HERE / "results" / "study")
+    args = parser.parse_args(argv)
+    stores = args.stores or sorted(p.parent for p in (HERE / "store").glob("*/index.json"))
+    if not stores:
+        print("no sweep stores found", file=sys.stderr)
+        return 2
+    table = collect(stores)
+    rel = relations(table)
+    args.out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(args.out / "points.csv", index=False, float_format="%.6g")
+    rel.to_csv(args.out / "relations.csv", index=False, float_format="%.6g")
+    notes = figures(table, rel, {s.name: s for s in stores}, args.out)
+    (args.out / "figures" / "notes.txt").write_text("\n".join(notes) + "\n")
+    cols = ["store", "theta", "mu_g", "mu_w", "gap", "count", "status", "phi0", "h", "h_err",
+            "h_velocity", "lambda", "lambda_err", "lambda_sys", "flow_rate",
+            "surface_temperature", "wall_time_h"]  # fmt: skip
+    with pd.option_context("display.width", 200, "display.max_columns", 30):
+        print(table[[c for c in cols if c in table]].to_string(index=False, float_format="%.3g"))
+        print(rel.to_string(index=False, float_format="%.3g"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
