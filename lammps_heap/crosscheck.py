@@ -15,6 +15,12 @@ code, and each measured quantity becomes :class:`Row`\\ s of one table:
   grains and steps (rel_diff holds it, in the unit the quantity names), and the number of
   contacts of each class seen by each side.
 
+Each scenario runs with the kernel (``material.kernel``) that a heap deck of its mass model
+uses (:func:`scene_config`), and the reference with that kernel's conventions
+(:data:`lammps_heap.reference.CONVENTIONS`); every row names its kernel. One more
+scenario, :class:`KernelDifference`, runs the same equal_mass scenes with both kernels and
+measures how far apart they end up (on both sides: the difference must be the same).
+
 Scenarios (shared/notes/physics.md, "Checks with exact answers"): head-on impacts for each
 pair class (restitution e, contact time t_c), oblique impacts on a wall and between grains
 (tangential restitution, spin; gross sliding at large incidence), a sphere on an incline
@@ -28,15 +34,15 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from lammps_heap import contact
 from lammps_heap.config import SimulationConfig
 from lammps_heap.deck import NEIGHBOR_SKIN, environment, format_value
-from lammps_heap.errors import RunError
-from lammps_heap.reference import Law, Plane, Spheres
+from lammps_heap.errors import ConfigError, RunError
+from lammps_heap.reference import CONVENTIONS, Conventions, Law, Plane, Spheres
 
 TEMPLATE = "crosscheck.lmp.j2"
 IMPACT_SPEED = 1.0  # sqrt(gd): a typical collision speed in the surface flow
@@ -227,9 +233,28 @@ def _lammps_state(lmp, n: int) -> list[np.ndarray]:
     return [np.array(lmp.numpy.extract_atom(name)[:n])[order] for name in _FIELDS]
 
 
-def run_reference(config: SimulationConfig, scene: Scene) -> Trajectory:
-    """Integrate the scene with :class:`lammps_heap.reference.Spheres`."""
+def scene_config(config: SimulationConfig, mass_model: str) -> SimulationConfig:
+    """The configuration a heap deck of ``mass_model`` would run: material.mass_model =
+    mass_model, and material.kernel as configured if it is valid for that mass model, else
+    ``auto`` (which resolves by the mass model: hooke_history is exact for equal_mass only)."""
+    material = config.material
+    try:
+        material = replace(material, mass_model=mass_model)
+    except ConfigError as exc:
+        if exc.key != "material.kernel":
+            raise
+        material = replace(material, mass_model=mass_model, kernel="auto")
+    return replace(config, material=material)
+
+
+def run_reference(
+    config: SimulationConfig, scene: Scene, conventions: Conventions | None = None
+) -> Trajectory:
+    """Integrate the scene with :class:`lammps_heap.reference.Spheres`, with the
+    conventions of the configured kernel (``conventions`` overrides them: test-only)."""
     m = config.material
+    if conventions is None:
+        conventions = CONVENTIONS[m.resolved_kernel]
     planes = []
     for w in scene.walls:
         if w.lo is not None:
@@ -251,6 +276,7 @@ def run_reference(config: SimulationConfig, scene: Scene) -> Trajectory:
         planes=tuple(planes),
         gravity=gravity,
         dt=scene.timestep,
+        conventions=conventions,
     )
     frames = [[getattr(spheres, name).copy() for name in _FIELDS]]
     for _ in range(scene.steps):
@@ -262,7 +288,8 @@ def run_reference(config: SimulationConfig, scene: Scene) -> Trajectory:
 # ------------------------------------------------------------------ rows
 @dataclass(frozen=True)
 class Row:
-    """One line of the table; ``passed`` is the ``pass`` column."""
+    """One line of the table; ``passed`` is the ``pass`` column, ``kernel`` the LAMMPS
+    kernel the row checks (set by :func:`run_scenario`)."""
 
     scenario: str
     quantity: str
@@ -272,11 +299,13 @@ class Row:
     rel_diff: float
     tolerance: float
     passed: bool
+    kernel: str = ""
 
     def to_dict(self) -> dict[str, object]:
-        data = asdict(self)
+        """The fields in the order of :data:`COLUMNS`."""
+        data = {f.name: getattr(self, f.name) for f in fields(self)}
         data["pass"] = data.pop("passed")
-        return data
+        return {k: data[k] for k in COLUMNS}
 
 
 @dataclass(frozen=True)
@@ -699,30 +728,45 @@ class Packing:
             "grain-floor": int(floor),
         }
 
-    def rows(self, config: SimulationConfig, scene: Scene, lmp: Trajectory, ref: Trajectory):
+    @staticmethod
+    def differences(
+        config: SimulationConfig, scene: Scene, a: Trajectory, b: Trajectory, names: str = "LR"
+    ) -> list[tuple[str, float, float]]:
+        """(label, max |a - b| over grains and steps, tolerance) for x, v, omega R, F, T / R.
+
+        Tolerances: TOL_PACK_X for x; 2 TOL_PACK_X omega_c for v and omega R (omega_c =
+        sqrt(k_n / m_eff) of the lightest pair); 2 TOL_PACK_X k_n for F and T / R.
+        ``names``: the subscripts of a and b in the labels.
+        """
         mobile = ~np.array([g.frozen for g in scene.grains])
         radius = scene.diameters[mobile, None] / 2
         k_n, m = config.material.k_n, scene.masses[mobile].min()
         tol_v = 2 * TOL_PACK_X * math.sqrt(k_n / (m / 2))  # omega_c of the lightest pair
         tol_f = 2 * TOL_PACK_X * k_n
-        n = scene.steps
-        checks = (
-            ("max |x_L - x_R|, d", np.abs(lmp.x - ref.x).max(), TOL_PACK_X),
-            ("max |v_L - v_R|, sqrt(gd)", np.abs(lmp.v - ref.v).max(), tol_v),
-            ("max |omega_L - omega_R| R, sqrt(gd)",
-             np.abs((lmp.omega - ref.omega)[:, mobile] * radius).max(), tol_v),
-            ("max |F_L - F_R|, mg", np.abs(lmp.f - ref.f).max(), tol_f),
-            ("max |T_L - T_R| / R, mg",
-             np.abs((lmp.torque - ref.torque)[:, mobile] / radius).max(), tol_f),
-        )  # fmt: skip
-        rows = [
-            Row(self.name, f"{label}, steps 0..{n}", None, None, None, float(value), float(tol),
-                bool(value <= tol))
-            for label, value, tol in checks
+        p, q = names
+        return [
+            (f"max |x_{p} - x_{q}|, d", float(np.abs(a.x - b.x).max()), TOL_PACK_X),
+            (f"max |v_{p} - v_{q}|, sqrt(gd)", float(np.abs(a.v - b.v).max()), tol_v),
+            (f"max |omega_{p} - omega_{q}| R, sqrt(gd)",
+             float(np.abs((a.omega - b.omega)[:, mobile] * radius).max()), tol_v),
+            (f"max |F_{p} - F_{q}|, mg", float(np.abs(a.f - b.f).max()), tol_f),
+            (f"max |T_{p} - T_{q}| / R, mg",
+             float(np.abs((a.torque - b.torque)[:, mobile] / radius).max()), tol_f),
         ]  # fmt: skip
-        masses = scene.masses[None, :, None]
-        ke_l = float(0.5 * (masses * lmp.v[-1:] ** 2).sum())
-        ke_r = float(0.5 * (masses * ref.v[-1:] ** 2).sum())
+
+    @staticmethod
+    def kinetic_energy(scene: Scene, traj: Trajectory) -> float:
+        """sum m v^2 / 2 at the last step, in mgd (translation only)."""
+        return float(0.5 * (scene.masses[:, None] * traj.v[-1] ** 2).sum())
+
+    def rows(self, config: SimulationConfig, scene: Scene, lmp: Trajectory, ref: Trajectory):
+        n = scene.steps
+        rows = [
+            Row(self.name, f"{label}, steps 0..{n}", None, None, None, value, float(tol),
+                bool(value <= tol))
+            for label, value, tol in self.differences(config, scene, lmp, ref)
+        ]  # fmt: skip
+        ke_l, ke_r = self.kinetic_energy(scene, lmp), self.kinetic_energy(scene, ref)
         cl, cr = self.contact_steps(scene, lmp), self.contact_steps(scene, ref)
         for kind in cl:
             # Counted from each side's positions: the same contacts at the same steps.
@@ -736,11 +780,105 @@ class Packing:
         return rows + rows_of(self.name, measured, tol_agree=TOL_PACK_KE)
 
 
-Scenario = HeadOn | Oblique | Incline | Packing
+KERNEL_PAIR = ("granular", "hooke_history")  # compared by KernelDifference: second - first
+
+
+@dataclass(frozen=True)
+class KernelDifference:
+    """The two kernels on the same equal_mass scenes (gran/hooke/history is exact there
+    only): the oblique grain-on-grain impacts and the packing, each run in LAMMPS with
+    pair granular and with gran/hooke/history, and in the reference with the conventions
+    of each (lammps_heap.reference.CONVENTIONS).
+
+    Rows report D = hooke_history - granular, LAMMPS's in the lammps column, the
+    reference's in the reference column: for the impacts, D of omega R/v_n and of v_t'/v_t
+    at the angle where |D| is largest; for the packing, max |a_h - a_g| over grains and
+    steps for a = x, v, omega R, F, T / R, and D of the last kinetic energy over its value.
+    The size of D is what they measure (no row checks a kernel: each has its own rows);
+    a row passes when both sides find the same D, |D_L - D_R| <= twice the tolerance of
+    the per-kernel row (each side follows each kernel to that tolerance, so the triangle
+    inequality bounds |D_L - D_R| by the sum).
+    """
+
+    mass_model: str = "equal_mass"
+
+    @property
+    def name(self) -> str:
+        return f"kernels, {KERNEL_PAIR[1]} - {KERNEL_PAIR[0]}, {self.mass_model}"
+
+    @property
+    def kernel(self) -> str:
+        return f"{KERNEL_PAIR[1]} - {KERNEL_PAIR[0]}"
+
+    def run(
+        self,
+        config: SimulationConfig,
+        tangential_damping: float | None = None,
+        freeze_bed: bool = True,
+    ) -> list[Row]:
+        """Both scenes, both kernels, both sides; the rows of the differences."""
+        oblique, packing = Oblique("grain", self.mass_model), Packing(self.mass_model)
+        runs: dict[tuple[str, str], tuple[Scene, Trajectory, Trajectory]] = {}
+        for kernel in KERNEL_PAIR:
+            material = replace(config.material, mass_model=self.mass_model, kernel=kernel)
+            cfg = replace(config, material=material)
+            for scenario in (oblique, packing):
+                scene = scenario.scene(cfg)
+                lmp = run_lammps(cfg, scene, tangential_damping, freeze_bed)
+                runs[kernel, scenario.name] = (scene, lmp, run_reference(cfg, scene))
+        g, h = KERNEL_PAIR
+        rows = self._oblique_rows(oblique, runs[g, oblique.name], runs[h, oblique.name])
+        rows += self._packing_rows(config, packing, runs[g, packing.name], runs[h, packing.name])
+        return [replace(r, kernel=self.kernel) for r in rows]
+
+    def _oblique_rows(self, oblique: Oblique, g: tuple, h: tuple) -> list[Row]:
+        (scene, lmp_g, ref_g), (_, lmp_h, ref_h) = g, h
+        measured = [oblique.measure(scene, t) for t in (lmp_g, lmp_h, ref_g, ref_h)]
+        rows = []
+        for index, label in ((1, "omega R/v_n"), (0, "v_t'/v_t")):
+            angles = [a for a in OBLIQUE_ANGLES if index == 1 or a > 0]
+            lg, lh, rg, rh = ({a: m[a][index] for a in angles} for m in measured)
+            alpha = max(angles, key=lambda a: abs(lh[a] - lg[a]))
+            d_l, d_r = lh[alpha] - lg[alpha], rh[alpha] - rg[alpha]
+            # Each side's value is within TOL_AGREE max(|R|, 1) of the other's, per kernel.
+            rel = abs(d_l - d_r) / max(abs(rg[alpha]), 1.0)
+            rows.append(
+                Row(self.name, f"{oblique.name}: {label} at {alpha:g} deg, D (largest |D|)",
+                    d_l, d_r, None, rel, 2 * TOL_AGREE, bool(rel <= 2 * TOL_AGREE))
+            )  # fmt: skip
+        return rows
+
+    def _packing_rows(
+        self, config: SimulationConfig, packing: Packing, g: tuple, h: tuple
+    ) -> list[Row]:
+        (scene, lmp_g, ref_g), (_, lmp_h, ref_h) = g, h
+        n, rows = scene.steps, []
+        lammps = packing.differences(config, scene, lmp_h, lmp_g, names="hg")
+        reference = packing.differences(config, scene, ref_h, ref_g, names="hg")
+        for (label, d_l, tol), (_, d_r, _) in zip(lammps, reference, strict=True):
+            rel = abs(d_l - d_r)
+            rows.append(
+                Row(self.name, f"{packing.name}: {label}, steps 0..{n}", d_l, d_r, None, rel,
+                    2 * tol, bool(rel <= 2 * tol))
+            )  # fmt: skip
+        ke = {k: packing.kinetic_energy(scene, t) for k, t in
+              (("lg", lmp_g), ("lh", lmp_h), ("rg", ref_g), ("rh", ref_h))}  # fmt: skip
+        d_l = (ke["lh"] - ke["lg"]) / ke["lg"]
+        d_r = (ke["rh"] - ke["rg"]) / ke["rg"]
+        rel = abs(d_l - d_r)
+        rows.append(
+            Row(self.name, f"{packing.name}: kinetic energy at step {n}, D / granular's",
+                d_l, d_r, None, rel, 2 * TOL_PACK_KE, bool(rel <= 2 * TOL_PACK_KE))
+        )  # fmt: skip
+        return rows
+
+
+Scenario = HeadOn | Oblique | Incline | Packing | KernelDifference
 
 
 def scenarios(config: SimulationConfig) -> tuple[Scenario, ...]:
-    """Every scenario for this configuration: both mass models wherever masses matter."""
+    """Every scenario for this configuration: both mass models wherever masses matter,
+    then the kernel difference."""
     m, g, dt = config.material, config.grains, config.protocol.timestep
     out: list[Scenario] = []
     for model in contact.MASS_MODELS:
@@ -751,6 +889,7 @@ def scenarios(config: SimulationConfig) -> tuple[Scenario, ...]:
     regimes = ("sliding",) if m.mu_w == 0 else ("rolling", "sliding")
     out += [Incline(regime, m.mass_model) for regime in regimes]
     out += [Packing(model) for model in contact.MASS_MODELS]
+    out.append(KernelDifference())
     return tuple(out)
 
 
@@ -759,12 +898,19 @@ def run_scenario(
     scenario: Scenario,
     tangential_damping: float | None = None,
     freeze_bed: bool = True,
+    conventions: Conventions | None = None,
 ) -> list[Row]:
-    """Both sides of one scenario, measured and compared."""
+    """Both sides of one scenario, measured and compared, with the kernel of its mass model
+    (:func:`scene_config`); every row names that kernel. ``tangential_damping``,
+    ``freeze_bed`` (a wrong deck) and ``conventions`` (a wrong reference) are test-only."""
+    if isinstance(scenario, KernelDifference):
+        return scenario.run(config, tangential_damping, freeze_bed)
+    config = scene_config(config, scenario.mass_model)
     scene = scenario.scene(config)
     lmp = run_lammps(config, scene, tangential_damping, freeze_bed)
-    ref = run_reference(config, scene)
-    return scenario.rows(config, scene, lmp, ref)
+    ref = run_reference(config, scene, conventions)
+    kernel = config.material.resolved_kernel
+    return [replace(r, kernel=kernel) for r in scenario.rows(config, scene, lmp, ref)]
 
 
 def run_crosscheck(
@@ -772,17 +918,19 @@ def run_crosscheck(
     selected: Sequence[Scenario] | None = None,
     tangential_damping: float | None = None,
     freeze_bed: bool = True,
+    conventions: Conventions | None = None,
 ) -> list[Row]:
     """Every row of the cross-check (or of the ``selected`` scenarios)."""
     rows: list[Row] = []
     for scenario in selected if selected is not None else scenarios(config):
-        rows += run_scenario(config, scenario, tangential_damping, freeze_bed)
+        rows += run_scenario(config, scenario, tangential_damping, freeze_bed, conventions)
     return rows
 
 
 # ------------------------------------------------------------------ output
-COLUMNS = ("scenario", "quantity", "lammps", "reference", "analytic", "rel_diff", "tolerance",
-           "pass")  # fmt: skip
+COLUMNS = ("scenario", "kernel", "quantity", "lammps", "reference", "analytic", "rel_diff",
+           "tolerance", "pass")  # fmt: skip
+LEFT_COLUMNS = 3  # the words, left-justified
 
 
 def _cell(value: object) -> str:
@@ -802,7 +950,7 @@ def format_table(rows: Sequence[Row]) -> str:
     lines = []
     for line in cells:
         parts = [
-            c.ljust(w) if k < 2 else c.rjust(w)
+            c.ljust(w) if k < LEFT_COLUMNS else c.rjust(w)
             for k, (c, w) in enumerate(zip(line, widths, strict=True))
         ]
         lines.append("  ".join(parts).rstrip())
@@ -828,8 +976,12 @@ def main_table(config: SimulationConfig, as_json: bool = False) -> int:
     rows = run_crosscheck(config)
     sys.stdout.write(format_json(rows) if as_json else format_table(rows))
     failed = [r for r in rows if not r.passed]
+    kernels = {model: scene_config(config, model).material.resolved_kernel
+               for model in contact.MASS_MODELS}  # fmt: skip
+    used = ", ".join(f"{k} for {model}" for model, k in kernels.items())
     print(
-        f"lammps-heap: crosscheck: {len(rows) - len(failed)} of {len(rows)} rows pass",
+        f"lammps-heap: crosscheck: {len(rows) - len(failed)} of {len(rows)} rows pass "
+        f"(kernels: {used})",
         file=sys.stderr,
     )
     return 0 if not failed else 1

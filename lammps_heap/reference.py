@@ -14,7 +14,11 @@ grain has infinite mass (m_eff = m_i) and never moves. Spheres are solid: I = m 
 Newton's equations are integrated by velocity-Verlet at a fixed time step.
 
 Choices where the paper is silent (each is a docstring below, and the cross-check's
-step-by-step comparison with LAMMPS tests every one of them):
+step-by-step comparison with LAMMPS tests every one of them). Two of them differ between
+the LAMMPS kernels of the law (``material.kernel``) and are parameters, :class:`Conventions`
+(presets :data:`GRANULAR`, :data:`HOOKE_HISTORY`, by kernel in :data:`CONVENTIONS`); they
+apply to grain-grain and grain-bed contacts (the pair style), while walls are ``fix
+wall/gran granular`` with either kernel and always take the granular ones:
 
 * Velocity-dependent forces are evaluated with the velocities available when the forces
   are computed inside a velocity-Verlet step: the half-step velocities v(t + dt/2),
@@ -23,18 +27,25 @@ step-by-step comparison with LAMMPS tests every one of them):
   ``v_t dt`` per step, starting from zero at the first step with delta > 0 and forgotten
   when the contact opens. The force evaluation at t = 0 does not advance it: it is a
   force evaluation, not a time step.
-* As the contact rotates, Delta_s is first projected on the new tangent plane, then
-  rescaled to its former length (Luding, Granular Matter 10, 235, 2008, eq. 17), then
-  incremented (:func:`rotate_spring`).
+* As the contact rotates, Delta_s is carried into the new tangent plane
+  (``Conventions.spring_update``). ``rotate_rescale_then_increment`` (pair granular,
+  walls): projected on the new plane, rescaled to its former length (Luding, Granular
+  Matter 10, 235, 2008, eq. 17), then incremented (:func:`rotate_spring`).
+  ``increment_then_project`` (gran/hooke/history): incremented, then projected,
+  Delta_s - (Delta_s . n) n, without rescaling (:func:`project_spring`); v_t lies in the
+  new plane, so this is the old spring projected, shortened by up to |Delta_s| (1 -
+  cos theta) for a turn theta of the normal, plus the increment.
 * The Coulomb limit uses the magnitude of the full normal force, spring plus damping,
   not clamped at zero: |F_n| = |k_n delta - eta_n v_n| (during the short attractive tail
   of a contact the limit is the magnitude of the attraction). With gamma_t = 0 the
   tangential force is the spring alone; when |k_t Delta_s| exceeds mu |F_n| the spring is
   shortened to |Delta_s| = mu |F_n| / k_t along its own direction (Cundall-Strack;
-  :func:`coulomb_truncate`).
+  :func:`coulomb_truncate`). Both kernels do this.
 * The contact point, where the tangential velocity is taken and the tangential force acts,
-  is a lever arm from each centre along the normal: R for the velocity, R - delta/2 for
-  the torque between grains, R for the torque from a wall (:data:`LEVER_ARMS`).
+  is a lever arm from each centre along the normal: R for the velocity (both kernels), R
+  for the torque from a wall, and for the torque between grains
+  ``Conventions.torque_lever_grain``: R - delta/2 (pair granular: the middle of the
+  overlap) or R (gran/hooke/history) (:data:`LEVER_ARMS`).
 * A grain feels every wall it overlaps (the walls here are farther apart than d_max, so
   never more than one of a pair), and frozen grains feel no wall and no other frozen grain.
 """
@@ -50,15 +61,18 @@ from lammps_heap.contact import normal_damping
 # Lever arms from a sphere's centre to the contact point (the paper names neither).
 # velocity: the contact point's velocity is that of each sphere's surface,
 #   v_c = v_i - v_j - (R_i w_i + R_j w_j) x n (R_i w_i x n alone against a wall).
-# torque_grain: between two spheres the tangential force acts in the middle of the
-#   overlap, a_i = R_i - delta/2, a_j = R_j - delta/2.
+# torque_grain: between two spheres, Conventions.torque_lever_grain: "R - delta/2" (the
+#   middle of the overlap, a_i = R_i - delta/2, a_j = R_j - delta/2) or "R" (a_i = R_i).
 # torque_wall: against a flat wall (a sphere of infinite radius, no middle to take) it
 #   acts at the sphere's surface, a_i = R_i.
 # The alternatives differ by delta/R, at most ~3e-4 here: far below what the analytic
 # checks resolve, far above roundoff. The cross-check's step-by-step comparison resolves
-# it, and these are the conventions LAMMPS measurably makes (pair granular, fix wall/gran);
-# the other choices give torque differences of ~1e-2 on the first contact step.
-LEVER_ARMS = {"velocity": "R", "torque_grain": "R - delta/2", "torque_wall": "R"}
+# it: these are the conventions LAMMPS measurably makes (pair granular and fix wall/gran;
+# gran/hooke/history takes R between grains); the other choices give torque differences
+# of ~1e-2 on the first contact step.
+LEVER_ARMS = {"velocity": "R", "torque_grain": "Conventions.torque_lever_grain", "torque_wall": "R"}
+TORQUE_LEVERS_GRAIN = ("R - delta/2", "R")
+SPRING_UPDATES = ("rotate_rescale_then_increment", "increment_then_project")
 
 
 def normal_force(delta: np.ndarray, v_n: np.ndarray, k_n: float, eta_n: np.ndarray) -> np.ndarray:
@@ -70,6 +84,12 @@ def normal_force(delta: np.ndarray, v_n: np.ndarray, k_n: float, eta_n: np.ndarr
     return k_n * delta - eta_n * v_n
 
 
+def project_spring(spring: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Delta_s - (Delta_s . n) n: the spring's part in the tangent plane of the unit
+    normals n, (M, 3) each; its length shrinks by the part along n."""
+    return spring - np.sum(spring * n, axis=1)[:, None] * n
+
+
 def rotate_spring(spring: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Delta_s carried into the tangent plane of the unit normals n, keeping its length.
 
@@ -77,7 +97,7 @@ def rotate_spring(spring: np.ndarray, n: np.ndarray) -> np.ndarray:
     eq. 17); a spring along n (no tangential part left) becomes zero.
     """
     length = np.linalg.norm(spring, axis=1)
-    projected = spring - np.sum(spring * n, axis=1)[:, None] * n
+    projected = project_spring(spring, n)
     new_length = np.linalg.norm(projected, axis=1)
     scale = np.divide(length, new_length, out=np.zeros_like(length), where=new_length > 0)
     return projected * scale[:, None]
@@ -117,6 +137,50 @@ def tangential_velocity(v_c: np.ndarray, n: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class Conventions:
+    """The choices of grain-pair contacts (grain-grain, grain-bed) that differ between
+    LAMMPS kernels of the same law; the paper fixes neither.
+
+    torque_lever_grain: lever arm a_i of the tangential force's torque,
+        T_i = -a_i n x F_t: ``"R - delta/2"`` (pair granular) or ``"R"``
+        (gran/hooke/history, src/GRANULAR/pair_gran_hooke_history.cpp: torque -= radi n x fs).
+    spring_update: how Delta_s is carried from step to step, v_t in the new tangent plane:
+        ``"rotate_rescale_then_increment"`` (pair granular): Delta_s <- |Delta_s| P/|P| +
+        v_t dt, P = Delta_s - (Delta_s . n) n; ``"increment_then_project"``
+        (gran/hooke/history: shear += vtr dt; shear -= (shear . n) n):
+        Delta_s <- (Delta_s + v_t dt) - ((Delta_s + v_t dt) . n) n.
+    """
+
+    torque_lever_grain: str = "R - delta/2"
+    spring_update: str = "rotate_rescale_then_increment"
+
+    def __post_init__(self) -> None:
+        if self.torque_lever_grain not in TORQUE_LEVERS_GRAIN:
+            raise ValueError(f"torque_lever_grain must be one of {TORQUE_LEVERS_GRAIN}")
+        if self.spring_update not in SPRING_UPDATES:
+            raise ValueError(f"spring_update must be one of {SPRING_UPDATES}")
+
+    def advance_spring(
+        self, spring: np.ndarray, v_t: np.ndarray, n: np.ndarray, dt: float
+    ) -> np.ndarray:
+        """Delta_s after one step: (M, 3) springs, tangential velocities, unit normals."""
+        if self.spring_update == "rotate_rescale_then_increment":
+            return rotate_spring(spring, n) + v_t * dt
+        return project_spring(spring + v_t * dt, n)
+
+    def torque_lever(self, radius: np.ndarray, delta: np.ndarray) -> np.ndarray:
+        """a = R - delta/2 or R, for spheres of radius R in contacts of overlap delta."""
+        if self.torque_lever_grain == "R - delta/2":
+            return radius - 0.5 * delta
+        return radius
+
+
+GRANULAR = Conventions("R - delta/2", "rotate_rescale_then_increment")
+HOOKE_HISTORY = Conventions("R", "increment_then_project")
+CONVENTIONS = {"granular": GRANULAR, "hooke_history": HOOKE_HISTORY}  # by resolved kernel
+
+
+@dataclass(frozen=True)
 class Law:
     """The contact law's constants: k_n, k_t in mg/d, e, and mu for grain pairs (mu_g)."""
 
@@ -144,7 +208,9 @@ class Spheres:
     frozen: (N,) bool, grains of infinite mass that never move (the bed). Pairs are all
     i < j not both frozen (O(N^2), for tens of grains). After every :meth:`step`, ``f`` and
     ``torque`` hold the forces at the new positions (zero on frozen grains, as LAMMPS's
-    ``fix freeze`` reports them), ``time`` and ``steps`` the clock.
+    ``fix freeze`` reports them), ``time`` and ``steps`` the clock. ``conventions``: the
+    grain-pair choices of the kernel being checked (:data:`CONVENTIONS`); walls always
+    take those of :data:`GRANULAR` (``fix wall/gran granular`` with either kernel).
     """
 
     def __init__(
@@ -159,6 +225,7 @@ class Spheres:
         planes: tuple[Plane, ...] = (),
         gravity: tuple[float, float, float] = (0.0, 0.0, 0.0),
         dt: float = 7e-5,
+        conventions: Conventions = GRANULAR,
     ) -> None:
         self.x = np.array(x, dtype=float)
         self.v = np.array(v, dtype=float)
@@ -169,6 +236,7 @@ class Spheres:
         self.mobile = ~self.frozen
         self.inertia = 0.4 * self.mass * self.radius**2  # I = m D^2 / 10, solid sphere
         self.law, self.planes, self.dt = law, planes, dt
+        self.conventions = conventions
         self.gravity = np.asarray(gravity, dtype=float)
         self.v[self.frozen] = 0.0
         self.omega[self.frozen] = 0.0
@@ -259,15 +327,16 @@ class Spheres:
         v_t = tangential_velocity(v_rel - cross(spin, n), n)
         spring = self.pair_spring[touch]
         if advance:
-            spring = rotate_spring(spring, n) + v_t * self.dt
+            spring = self.conventions.advance_spring(spring, v_t, n, self.dt)
         f_t, spring = coulomb_truncate(spring, self.law.k_t, f_n, self.law.mu_g)
         self.pair_spring[touch] = spring
         f = f_n[:, None] * n + f_t
         n_x_ft = cross(n, f_t)
         np.add.at(force, i, f)
         np.add.at(force, j, -f)
-        np.add.at(torque, i, -(self.radius[i] - 0.5 * delta)[:, None] * n_x_ft)
-        np.add.at(torque, j, -(self.radius[j] - 0.5 * delta)[:, None] * n_x_ft)
+        lever = self.conventions.torque_lever
+        np.add.at(torque, i, -lever(self.radius[i], delta)[:, None] * n_x_ft)
+        np.add.at(torque, j, -lever(self.radius[j], delta)[:, None] * n_x_ft)
 
     def _wall_forces(
         self, k: int, plane: Plane, force: np.ndarray, torque: np.ndarray, advance: bool
@@ -286,7 +355,7 @@ class Spheres:
         v_t = tangential_velocity(v - cross(radius[:, None] * self.omega[touch], n), n)
         spring = self.wall_spring[k][touch]
         if advance:
-            spring = rotate_spring(spring, n) + v_t * self.dt
+            spring = GRANULAR.advance_spring(spring, v_t, n, self.dt)  # fix wall/gran granular
         f_t, spring = coulomb_truncate(spring, self.law.k_t, f_n, plane.mu)
         self.wall_spring[k][touch] = spring
         force[touch] += f_n[:, None] * n + f_t
