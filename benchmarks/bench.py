@@ -176,9 +176,11 @@ def bench_kernels(steps: int, repeats: int) -> dict:
     for r in range(repeats):
         for name, setup in variants.items():
             log = WORK / ("kernel-" + re.sub(r"\W+", "_", name) + ".log")
-            # the chute reference settles from a lattice: time it after that warm-up
-            warmup = 5000 if name.startswith("chute") else 1000
-            res = time_lammps(setup, steps, log, warmup=warmup)
+            # the chute reference (32000 grains) settles from a lattice: a warm-up first,
+            # and a tenth of the steps (its Matom-step/s is what is compared)
+            chute = name.startswith("chute")
+            res = time_lammps(setup, steps // 10 if chute else steps, log,
+                              warmup=2000 if chute else 1000)  # fmt: skip
             runs[name].append(res)
             print(f"[{r + 1}/{repeats}] {name:45s} {res['steps_per_s']:8.0f} steps/s  "
                   + "  ".join(f"{k} {v:.2f}" for k, v in res["breakdown_s"].items()),
