@@ -57,6 +57,8 @@ class Analysis:
     mu_of_i: fits.FitResult
     balance: MomentumBalance | None = None
     systematics: fits.CreepSystematics | None = None
+    creep_displacement: fits.FitResult | None = None
+    systematics_displacement: fits.CreepSystematics | None = None
     drift: tuple[dict[str, Any], ...] = ()
     window: tuple[int, int] | None = None
     n_blocks: int = 0
@@ -81,6 +83,13 @@ class Analysis:
         sys_ = self.systematics
         out["lambda_systematic"] = _num(sys_.systematic) if sys_ is not None else None
         out["creep_systematics"] = sys_.to_dict() if sys_ is not None else None
+        disp = self.creep_displacement
+        if disp is None:
+            disp = fits.FitResult("creep", False, reason="no displacements (too few snapshots)")
+        out["lambda_displacement"] = est(disp, "lambda")
+        out["creep_displacement_window"] = list(disp.window) if disp.window else None
+        sys_d = self.systematics_displacement
+        out["lambda_displacement_systematic"] = _num(sys_d.systematic) if sys_d else None
         out["h_velocity"] = est(self.flowing, "h_v")
         for name in ("mu_s", "mu_2", "I0"):
             out[name] = est(self.mu_of_i, name)
@@ -88,6 +97,7 @@ class Analysis:
             "solid_fraction": self.solid_fraction.to_dict(),
             "flowing_thickness": self.flowing.to_dict(),
             "creep": self.creep.to_dict(),
+            "creep_displacement": disp.to_dict(),
             "mu_of_i": self.mu_of_i.to_dict(),
         }
         out["phi_column"] = self.phi_column
@@ -144,16 +154,33 @@ def fit_profiles(
 
 
 def creep_diagnostics(
-    table: pd.DataFrame, creep: fits.FitResult
+    table: pd.DataFrame, creep: fits.FitResult, column: str = "vx"
 ) -> tuple[pd.DataFrame, fits.CreepSystematics | None]:
-    """The table with the local decay length of V_x (columns ``decay_length``,
-    ``decay_length_err``: 1/(d ln V_x/dy) over a sliding 4 d window) and lambda's
-    dependence on the fit window (:func:`fits.creep_systematics`)."""
-    y, vx = table["y"].to_numpy(), table["vx"].to_numpy()
-    err = table["vx_err"].to_numpy() if "vx_err" in table else None
+    """The table with the local decay length of ``column`` (``decay_length``,
+    ``decay_length_err``, with a ``_disp`` suffix for vx_disp: 1/(d ln V_x/dy) over a
+    sliding 4 d window) and lambda's dependence on the fit window
+    (:func:`fits.creep_systematics`)."""
+    y, vx = table["y"].to_numpy(), table[column].to_numpy()
+    err = table[f"{column}_err"].to_numpy() if f"{column}_err" in table else None
     decay = fits.local_decay_length(y, vx, err, span=DECAY_SPAN)
-    table = table.assign(decay_length=decay.length, decay_length_err=decay.length_err)
+    suffix = "" if column == "vx" else "_disp"
+    table = table.assign(
+        **{f"decay_length{suffix}": decay.length, f"decay_length{suffix}_err": decay.length_err}
+    )
     return table, fits.creep_systematics(y, vx, err, creep)
+
+
+def fit_creep_displacement(
+    table: pd.DataFrame, phi_fit: fits.FitResult, creep_window: tuple[float, float] | None
+) -> fits.FitResult | None:
+    """The creep fit on the displacement velocity vx_disp (None without that column)."""
+    if "vx_disp" not in table:
+        return None
+    y_surface = phi_fit["y0"].value if phi_fit.ok else None
+    return fits.fit_creep(
+        table["y"].to_numpy(), table["vx_disp"], table["vx_disp_err"], window=creep_window,
+        y_surface=y_surface,
+    )  # fmt: skip
 
 
 def analyze_table(
@@ -179,6 +206,7 @@ def cell_of(config: SimulationConfig) -> Cell:
         bin_width=config.output.bin_width,
         rho_s=contact.grain_density(config.material.mass_model),
         gravity=(math.sin(theta), -math.cos(theta)),
+        timestep=config.protocol.timestep,
     )
 
 
@@ -232,11 +260,16 @@ def analyze_run_dir(
     y_surface = phi_fit["y0"].value if phi_fit.ok else None
     balance = momentum_balance(profiles, cell, y_min=fits.BED_LAYERS, y_max=y_surface)
     table, systematics = creep_diagnostics(profiles.table, creep)
+    creep_disp = fit_creep_displacement(table, phi_fit, creep_window)
+    sys_disp = None
+    if creep_disp is not None:
+        table, sys_disp = creep_diagnostics(table, creep_disp, "vx_disp")
     drift = window_drift(chunks, cell, window, snapshots, creep.window if creep.ok else None)
     return Analysis(
         source=str(run_dir), profiles=table, phi_column=phi_column,
         solid_fraction=phi_fit, flowing=flowing, creep=creep, mu_of_i=mu_fit,
-        balance=balance, systematics=systematics, drift=drift, window=window,
+        balance=balance, systematics=systematics, creep_displacement=creep_disp,
+        systematics_displacement=sys_disp, drift=drift, window=window,
         n_blocks=profiles.n_blocks,
         n_snapshots=profiles.n_snapshots, notes=tuple(notes),
     )  # fmt: skip
@@ -317,6 +350,12 @@ def format_report(analysis: Analysis) -> str:
     if d["creep_window"]:
         lo, hi = d["creep_window"]
         lines.append(f"  {'creep window':34s} {lo:.3g} <= y <= {hi:.3g} d")
+    lines.append(row("lambda from displacements", "lambda_displacement", "d"))
+    if d["creep_displacement_window"]:
+        lo, hi = d["creep_displacement_window"]
+        sys_d = d["lambda_displacement_systematic"]
+        extra = f", window systematic +- {sys_d:.3g} d" if sys_d is not None else ""
+        lines.append(f"  {'  its creep window':34s} {lo:.3g} <= y <= {hi:.3g} d{extra}")
     if d["creep_systematics"]:
         parts = ", ".join(
             f"{k} {v['value']:.3g}" for k, v in d["creep_systematics"]["variants"].items()

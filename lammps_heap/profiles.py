@@ -21,6 +21,7 @@ Conventions (README, "Profile columns"):
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -86,6 +87,7 @@ class Cell:
     bin_width: float
     rho_s: float
     gravity: tuple[float, float]  # (g_x, g_y) = (sin theta, -cos theta)
+    timestep: float = 7e-5  # sqrt(d/g): turns snapshot steps into times
 
     @property
     def bin_volume(self) -> float:
@@ -165,6 +167,62 @@ def disc_fraction_snapshots(
     return out
 
 
+DISPLACEMENT_PARTS = 5  # sub-windows whose spread gives the error of vx_disp
+
+
+def displacement_velocity(
+    snapshots: list[pd.DataFrame],
+    edges: np.ndarray,
+    length: float,
+    timestep: float,
+    parts: int = DISPLACEMENT_PARTS,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The Lagrangian mean velocity along the flow per bin, from grain displacements:
+
+        V_disp = sum_i m_i (x_i(t_end) - x_i(t_start)) / (T sum_i m_i)
+
+    over the grains whose mean height over the snapshots lies in the bin (x unwrapped
+    with the dump's image flag ``ix``, x + ix L; without it, by the nearest image between
+    consecutive snapshots, right only where grains move less than L/2 between them).
+    Unlike the time average of sampled velocities, whose noise is the grains' rattling,
+    this is limited only by the positions at the two ends, so it resolves creep decades
+    slower (Komatsu et al. 2001 measured creep from displacements too). The error is the
+    spread of V_disp over ``parts`` successive sub-windows / sqrt(parts). None with fewer
+    than 2 parts + 1 snapshots.
+    """
+    if len(snapshots) < 2 * parts + 1:
+        return None
+    frames = [f.sort_values("id") for f in snapshots]
+    ids = frames[0]["id"].to_numpy()
+    if any(len(f) != len(ids) or not np.array_equal(f["id"].to_numpy(), ids) for f in frames):
+        return None  # grains lost or added between snapshots: no displacements
+    steps = np.array([f.attrs["step"] for f in frames], dtype=float)
+    if "ix" in frames[0]:
+        xu = np.array([f["x"].to_numpy() + f["ix"].to_numpy() * length for f in frames])
+    else:
+        dx = np.diff(np.array([f["x"].to_numpy() for f in frames]), axis=0)
+        dx -= length * np.round(dx / length)
+        xu = np.vstack([frames[0]["x"].to_numpy()[None, :], dx]).cumsum(axis=0)
+    mass = frames[0]["mass"].to_numpy()
+    y_mean = np.mean([f["y"].to_numpy() for f in frames], axis=0)
+    which = np.digitize(y_mean, edges) - 1
+    nb = len(edges) - 1
+    inside = (which >= 0) & (which < nb)
+    m_bin = np.bincount(which[inside], weights=mass[inside], minlength=nb)
+
+    def velocity(a: int, b: int) -> np.ndarray:
+        moved = mass * (xu[b] - xu[a])
+        total = np.bincount(which[inside], weights=moved[inside], minlength=nb)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return total / (m_bin * (steps[b] - steps[a]) * timestep)
+
+    v = velocity(0, len(frames) - 1)
+    cuts = np.linspace(0, len(frames) - 1, parts + 1).round().astype(int)
+    sub = np.array([velocity(a, b) for a, b in itertools.pairwise(cuts)])
+    err = sub.std(axis=0, ddof=1) / math.sqrt(parts)
+    return v, err
+
+
 def read_snapshots(path: str | Path, first_step: int, last_step: int) -> list[pd.DataFrame]:
     """Per-grain snapshots of a dump with first_step < step <= last_step (each frame's
     step in ``frame.attrs["step"]``)."""
@@ -218,6 +276,9 @@ def build_profiles(
         phi = disc_fraction_snapshots(snapshots, cell.length, edges)
         table["phi_disc"], table["phi_disc_err"] = mean_and_error(phi)
         n_snap = len(snapshots)
+        moved = displacement_velocity(snapshots, edges, cell.length, cell.timestep)
+        if moved is not None:
+            table["vx_disp"], table["vx_disp_err"] = moved
     _derive(table, cell)
     return Profiles(table=table, window=(lo, hi), n_blocks=len(blocks["coord"]), n_snapshots=n_snap)
 

@@ -91,6 +91,9 @@ def test_run_directory_analysis_text_and_json(tiny_run, capsys):
     assert json.loads((out / "analysis.json").read_text())["window"] == [180000, 220000]
     assert {"decay_length", "decay_length_err"} <= set(table.columns)
     assert "lambda_systematic" in doc and "creep_systematics" in doc
+    # 8 snapshots are too few for displacements (11 needed): the reason is given.
+    assert doc["lambda_displacement"]["value"] is None
+    assert "too few snapshots" in doc["lambda_displacement"]["reason"]
     # The drift check cuts the window into three successive parts of whole blocks.
     drift = doc["drift"]
     assert [p["window"] for p in drift] == [[180000, 192000], [192000, 206000], [206000, 220000]]
@@ -162,3 +165,43 @@ def test_creep_window_override_reaches_the_fit():
     table = _synthetic_table(np.random.default_rng(1))
     result = analyze_table(table, creep_window=(4.0, 12.0))
     assert result.creep.window == (4.0, 12.0)
+
+
+def _moving_frames(with_images: bool, speed_of_y, n_frames=11, dt_steps=1000, length=10.0):
+    """Grains at fixed heights moving along x at speed_of_y(y), wrapped into [0, L)."""
+    rng = np.random.default_rng(0)
+    y = np.repeat(np.arange(0.25, 10, 0.5), 5)
+    x0 = rng.uniform(0, length, len(y))
+    frames = []
+    for k in range(n_frames):
+        xu = x0 + speed_of_y(y) * k * dt_steps * 7e-5
+        frame = pd.DataFrame({"id": np.arange(1, len(y) + 1), "x": np.mod(xu, length), "y": y,
+                              "mass": 1.0})  # fmt: skip
+        if with_images:
+            frame["ix"] = np.floor(xu / length)
+        frame.attrs["step"] = 5000 + k * dt_steps
+        frames.append(frame)
+    return frames, y
+
+
+def test_displacement_velocity_recovers_the_grains_speeds_across_the_periodic_box():
+    from lammps_heap.profiles import displacement_velocity
+
+    edges = np.arange(0.0, 10.5, 0.5)
+    speed = lambda y: 1e-6 * np.exp(y / 1.5)  # noqa: E731 - creep over six decades
+    frames, _ = _moving_frames(True, lambda y: speed(y) + 0.0)
+    v, err = displacement_velocity(frames, edges, 10.0, 7e-5)
+    centres = edges[:-1] + 0.25
+    np.testing.assert_allclose(v, speed(centres), rtol=1e-9)
+    assert np.all(err < 1e-6 * v + 1e-15)  # steady motion: the parts agree
+    # Fast grains that wrap round the box many times between snapshots need the image
+    # flags; with them the speed is exact even at 140 d per interval.
+    fast = lambda y: 2000.0 * np.ones_like(y)  # noqa: E731
+    frames, _ = _moving_frames(True, fast)
+    v, _ = displacement_velocity(frames, edges, 10.0, 7e-5)
+    np.testing.assert_allclose(v, 2000.0, rtol=1e-9)
+    # Without image flags, nearest-image unwrapping holds for moves under L/2 per interval.
+    frames, _ = _moving_frames(False, lambda y: speed(y) + 0.0)
+    v, _ = displacement_velocity(frames, edges, 10.0, 7e-5)
+    np.testing.assert_allclose(v, speed(centres), rtol=1e-6)
+    assert displacement_velocity(frames[:5], edges, 10.0, 7e-5) is None  # too few snapshots
