@@ -107,6 +107,8 @@ def detect_steady(
     min_start_step: int,
     min_effective_samples: float,
     arrested_speed: float,
+    arrested_drift: float | None = None,
+    length: float | None = None,
 ) -> SteadyState:
     """Decide whether the monitored series (sampled at ``steps``) are stationary.
 
@@ -114,7 +116,10 @@ def detect_steady(
     ``min_effective_samples`` after its t0; the stationary part starts at the latest t0
     (and not before ``min_start_step``). A pile whose rms speed sqrt(2 KE / M_mobile)
     stayed below ``arrested_speed`` (in sqrt(gd)) over the last ``min_effective_samples``
-    samples is ``arrested``, stationary or not.
+    samples is ``arrested``, stationary or not. So is a pile whose mean drift along the
+    flow, U = <flow_rate> L / M_mobile over those samples (``length`` = L), stays below
+    ``arrested_drift``: grains that rock in place (an undamped tangential spring, a
+    surface grain in a shallow trap) keep an rms speed but carry no flow.
     """
     steps = np.asarray(steps)
     ke = np.asarray(series["ke_mobile"], dtype=float)
@@ -130,6 +135,16 @@ def detect_steady(
             f"samples (at most {recent.max():.3g})"
         )
         return SteadyState("arrested", int(steps[-last]), float(recent[-1]), reason)
+    if arrested_drift is not None and length is not None and len(ke) >= last:
+        flow = np.asarray(series["flow_rate"], dtype=float)[-last:]
+        drift = float(abs(flow.mean()) * length / mobile_mass)
+        if drift < arrested_drift:
+            reason = (
+                f"arrested: mean drift along the flow {drift:.3g} sqrt(gd) < {arrested_drift:g} "
+                f"in the last {last} samples (rms speed {recent[-1]:.3g}: grains rock, nothing "
+                "flows)"
+            )
+            return SteadyState("arrested", int(steps[-last]), float(recent[-1]), reason)
     results = tuple(equilibration(name, series[name]) for name in MONITORED)
     weak = [r for r in results if r.n_effective < min_effective_samples]
     drifting = [r for r in results if abs(r.drift_z) > MAX_DRIFT_Z]

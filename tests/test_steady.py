@@ -104,3 +104,29 @@ def test_a_stopped_pile_is_arrested():
 def test_constant_series_is_stationary_from_the_start():
     r = equilibration("x", np.full(50, 2.0))
     assert (r.t0, r.n_effective) == (0, 50.0)
+
+
+def test_grains_rocking_in_place_are_arrested_by_the_drift_rule():
+    # 400 mobile grains of mass 1 on L = 25 d rock with an rms speed of 4e-3 sqrt(gd)
+    # (KE = 400 * 0.5 * 1.6e-5 = 3.2e-3) but carry no flow: the flow rate swings around
+    # zero (as measured at 28 degrees, a surface grain rocking in a shallow trap).
+    rng = np.random.default_rng(1)
+    n = 300
+    steps = 10_000 * (np.arange(n) + 1)
+    series = {
+        "ke_mobile": 3.2e-3 * (1 + 0.2 * rng.standard_normal(n)) ** 2,
+        "flow_rate": 1e-4 * rng.standard_normal(n),
+        "vx_creep": 1e-6 * rng.standard_normal(n),
+    }
+    kwargs = dict(mobile_mass=400.0, min_start_step=100_000, min_effective_samples=10,
+                  arrested_speed=1e-3)  # fmt: skip
+    # The rms rule alone does not stop it: rms 4e-3 > 1e-3.
+    assert detect_steady(steps, series, **kwargs).status != "arrested"
+    verdict = detect_steady(steps, series, **kwargs, arrested_drift=1e-3, length=25.0)
+    assert verdict.status == "arrested"
+    assert "mean drift" in verdict.reason and "rock" in verdict.reason
+    # A flow with the same rattling but a mean flow rate (U = 2.4 * 25/400 = 0.15) is not.
+    flowing = dict(series, flow_rate=2.4 + 0.3 * rng.standard_normal(n),
+                   ke_mobile=25.0 + rng.standard_normal(n))  # fmt: skip
+    verdict = detect_steady(steps, flowing, **kwargs, arrested_drift=1e-3, length=25.0)
+    assert verdict.status == "steady"
