@@ -8,11 +8,27 @@ in m, times in sqrt(d/g).
 
 from __future__ import annotations
 
-from lammps_heap._mpi import preload_mpi
+import os
+import sys
 
 __version__ = "0.1.0"
 
-# Importing the package makes ``import lammps; lammps.lammps()`` work in this process.
-preload_mpi()
+
+def _starting_command_line() -> bool:
+    """True while ``python -m lammps_heap`` or the ``lammps-heap`` script starts."""
+    first = sys.argv[0] if sys.argv else ""
+    return first == "-m" or os.path.basename(first) == "lammps-heap"
+
+
+try:
+    from lammps_heap._mpi import preload_mpi
+
+    # Importing the package makes ``import lammps; lammps.lammps()`` work in this process.
+    preload_mpi()
+except KeyboardInterrupt:  # Ctrl-C while the command starts: exit as cli.main does
+    if not _starting_command_line():
+        raise
+    print("lammps-heap: interrupted", file=sys.stderr)
+    raise SystemExit(130) from None
 
 __all__ = ["__version__"]

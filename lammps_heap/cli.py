@@ -8,14 +8,26 @@ interrupted (resumable).
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import signal
 import subprocess
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from lammps_heap import __version__
-from lammps_heap.errors import ConfigError, DeckError, LammpsHeapError, RunError
+from lammps_heap.errors import ConfigError, DeckError, LammpsHeapError, RunDirError, RunError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the package's one-line errors: ``lammps-heap: error: ...``, exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        command = self.prog.removeprefix("lammps-heap").strip()
+        where = f"{command}: " if command else ""
+        self.exit(2, f"lammps-heap: error: {where}{message} (see {self.prog} --help)\n")
 
 
 def _add_config_args(parser: argparse.ArgumentParser) -> None:
@@ -50,11 +62,23 @@ def cmd_deck(args: argparse.Namespace) -> int:
     if args.explain:
         print(explain(config), end="")
     if args.output:
-        Path(args.output).write_text(deck)
+        _write_output(Path(args.output), deck)
         print(f"lammps-heap: wrote {args.output}", file=sys.stderr)
     elif not args.explain:
         print(deck, end="")
     return 0
+
+
+def _write_output(path: Path, text: str) -> None:
+    """Write ``-o PATH``, refusing a directory or a missing folder with a clear message."""
+    if path.is_dir():
+        raise ConfigError("-o", str(path), "is a directory: give a file name")
+    if not path.parent.is_dir():
+        raise ConfigError("-o", str(path), f"its folder {path.parent} does not exist")
+    try:
+        path.write_text(text)
+    except OSError as exc:
+        raise ConfigError("-o", str(path), f"cannot be written: {exc.strerror}") from None
 
 
 RUN_EXIT = {"done": 0, "failed": 1, "arrested": 3, "not_steady": 3, "interrupted": 130}
@@ -81,7 +105,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             argv = ["run", "--execute", str(path), "--mode", "resume" if resuming else "fresh"]
             argv += ["--quiet"] if args.quiet else []
             command, env = engine.mpi_command(args.ranks, argv)
-            code = subprocess.call(command, env=env)
+            code = _run_ranks(command, env)
             summary = engine.rundir.read_json(path / engine.rundir.SUMMARY)
             if summary is None:
                 raise RunError(
@@ -92,6 +116,29 @@ def cmd_run(args: argparse.Namespace) -> int:
             summary = engine.HeapRun(config, path, reporters).execute(resume=resuming)
     _report(summary, str(path))
     return RUN_EXIT.get(summary["status"], 1)
+
+
+def _run_ranks(command: list[str], env: dict[str, str]) -> int:
+    """Run mpiexec until its ranks end, holding the run directory's lock meanwhile.
+
+    SIGINT and SIGTERM here are passed on to mpiexec, which passes them to every rank
+    (each checkpoints and stops at the next block); mpiexec gets SIGTERM if this
+    process dies (:func:`children.die_with_parent`), so no rank outlives it.
+    """
+    from lammps_heap.children import die_with_parent
+
+    proc = subprocess.Popen(command, env=env, preexec_fn=die_with_parent(signal.SIGTERM))
+
+    def forward(signum: int, frame: object) -> None:
+        if proc.poll() is None:
+            proc.send_signal(signum)
+
+    previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return proc.wait()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def _execute_rank(args: argparse.Namespace) -> int:
@@ -118,20 +165,22 @@ def _report(summary: dict, run_dir: str) -> None:
 def cmd_analyze(args: argparse.Namespace) -> int:
     import json
 
-    import pandas as pd
-
     from lammps_heap import analysis as an
 
     path = Path(args.path)
-    window = tuple(args.creep_window) if args.creep_window else None
+    window = None
+    if args.creep_window:
+        lo, hi = args.creep_window
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ConfigError(
+                "--creep-window", f"{lo:g} {hi:g}", "needs Y_MIN < Y_MAX, both finite (y in d)"
+            )
+        window = (lo, hi)
     if path.is_dir():
         result = an.analyze_run_dir(path, creep_window=window)
         an.write_analysis(result, path)
     elif path.is_file():
-        try:
-            table = pd.read_csv(path)
-        except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-            raise an.AnalysisError(f"{path}: not a CSV table ({exc})") from None
+        table = read_profile_table(path)
         result = an.analyze_table(table, source=str(path), creep_window=window)
     else:
         raise ConfigError("PATH", str(path), "no such run directory or CSV file")
@@ -142,6 +191,68 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+# Columns of a profile table that must hold finite numbers, and those that are standard
+# errors (> 0: the fits weight by 1/err^2).
+TABLE_NUMBERS = ("y", "phi", "vx", "mu", "inertial_number")
+TABLE_ERRORS = ("vx_err", "phi_err", "mu_err")
+
+
+def read_profile_table(path: Path):
+    """A profile table for ``analyze``, read strictly: UTF-8 CSV, a header and at least
+    one row, every row as long as the header (a ragged row would shift columns), finite
+    numbers in the columns the fits use, standard errors > 0. AnalysisError otherwise."""
+    import csv
+
+    import pandas as pd
+
+    from lammps_heap.analysis import AnalysisError
+
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise AnalysisError(f"{path}: not a text (UTF-8) CSV table") from None
+    except OSError as exc:
+        raise AnalysisError(f"{path}: cannot be read: {exc.strerror}") from None
+    try:
+        rows = [(n, row) for n, row in enumerate(csv.reader(text.splitlines()), 1) if row]
+    except csv.Error as exc:
+        raise AnalysisError(f"{path}: not a CSV table ({exc})") from None
+    if not rows:
+        raise AnalysisError(f"{path}: the table is empty (no header, no rows)")
+    (_, header), body = rows[0], rows[1:]
+    header = [name.strip() for name in header]
+    if not body:
+        raise AnalysisError(f"{path}: the table has a header but no rows")
+    if len(set(header)) != len(header):
+        raise AnalysisError(f"{path}: the header names a column twice: {','.join(header)}")
+    for line, row in body:
+        if len(row) != len(header):
+            raise AnalysisError(
+                f"{path}: line {line} has {len(row)} fields where the header has "
+                f"{len(header)} (a ragged table)"
+            )
+    table = pd.DataFrame([row for _, row in body], columns=header)
+    for name in (*TABLE_NUMBERS, *TABLE_ERRORS):
+        if name not in table:
+            continue
+        values = pd.to_numeric(table[name].str.strip(), errors="coerce")
+        bad = ~pd.Series(values.map(math.isfinite), index=table.index, dtype=bool)
+        if name in TABLE_ERRORS:
+            bad |= values.fillna(0) <= 0
+        if bad.any():
+            i = int(bad.to_numpy().argmax())
+            rule = (
+                "must be > 0 (a standard error)"
+                if name in TABLE_ERRORS
+                else "must be a finite number"
+            )
+            raise AnalysisError(
+                f"{path}: line {body[i][0]}: {name} = {table[name].iloc[i]!r} {rule}"
+            )
+        table[name] = values
+    return table
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from lammps_heap import sweep as sw
 
@@ -149,10 +260,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / Path(args.sweep).stem
     report = sw.run_sweep(
         sweep, out, workers=args.workers, scheduler=args.scheduler,
-        retry_failed=args.retry_failed, quiet=args.quiet,
+        retry_failed=args.retry_failed, quiet=args.quiet, ranks=args.ranks,
     )  # fmt: skip
     counts = ", ".join(f"{n} {s}" for s, n in sorted(report.counts.items()))
     print(f"lammps-heap: sweep {out}: {len(report.status)} points: {counts}", file=sys.stderr)
+    busy = report.counts.get("running", 0)
+    if busy:
+        print(f"lammps-heap: {busy} points are being run by another process and were left "
+              "alone; run the sweep again once they have stopped", file=sys.stderr)  # fmt: skip
     if report.interrupted:
         print("lammps-heap: interrupted; run the same sweep again to resume", file=sys.stderr)
     elif not args.quiet:
@@ -163,9 +278,20 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from lammps_heap import plots
+    import pandas as pd
 
-    written, notes = plots.plot_sweep(args.sweep_dir)
+    from lammps_heap import plots
+    from lammps_heap import sweep as sw
+
+    out = Path(args.sweep_dir)
+    sw.check_stored_results(out)
+    try:
+        written, notes = plots.plot_sweep(out)
+    except (ValueError, KeyError, TypeError, pd.errors.ParserError) as exc:
+        raise RunDirError(str(out), (
+            f"cannot draw the figures from its stored tables ({type(exc).__name__}: {exc}); "
+            "run the sweep again to rewrite them"
+        )) from None  # fmt: skip
     for path in written:
         print(path)
     for note in notes:
@@ -180,7 +306,7 @@ def cmd_crosscheck(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="lammps-heap",
         description="Granular heaps with steady surface flows in LAMMPS (Camenen & Richard).",
     )
@@ -256,8 +382,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="run on an existing Dask scheduler (e.g. tcp://host:8786) instead",
     )  # fmt: skip
     sweep.add_argument(
-        "--retry-failed", action="store_true", help="rerun the points whose run failed"
-    )
+        "--retry-failed", action="store_true",
+        help="rerun the failed and damaged points (a killed one from its checkpoint)",
+    )  # fmt: skip
+    sweep.add_argument(
+        "--ranks", type=int, default=1,
+        help="MPI ranks per point (run --ranks N; a worker then needs N cores)",
+    )  # fmt: skip
     sweep.add_argument("--quiet", action="store_true", help="no progress bar or messages")
     _add_set_arg(sweep, "override one setting of the base configuration (repeatable)")
     sweep.set_defaults(func=cmd_sweep)
@@ -283,22 +414,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split("\n"))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
+    """Run one command; every error a user can cause is one line on stderr (exit 2 bad
+    input, 1 a run failed), Ctrl-C at any moment is exit 130 (module doc)."""
     try:
+        parser = build_parser()
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:  # argparse's one-line error (--help and --version go on)
+            if exc.code in (0, None):
+                raise
+            return exc.code if isinstance(exc.code, int) else 2
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 2
         return args.func(args)
     except (ConfigError, DeckError) as exc:
-        print(f"lammps-heap: error: {exc}", file=sys.stderr)
+        print(f"lammps-heap: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except RunError as exc:
-        print(f"lammps-heap: run failed: {exc}", file=sys.stderr)
+        print(f"lammps-heap: run failed: {_one_line(exc)}", file=sys.stderr)
         return 1
     except LammpsHeapError as exc:
-        print(f"lammps-heap: error: {exc}", file=sys.stderr)
+        print(f"lammps-heap: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("lammps-heap: interrupted", file=sys.stderr)

@@ -31,11 +31,42 @@ DEFAULT_GRAIN_COUNT = 1000
 # The paper's "width 1.1d" read as 1.1 times the largest diameter (README, "Sidewall gap").
 GAP_OVER_D_MAX = 1.1
 LATTICE_OVER_D_MAX = 1.05
+# Neighbour skin, in d: a fifth of the mean diameter is the usual choice for granular
+# flows (LAMMPS examples use 0.2-0.3 d); flowing grains move < 0.01 d per step here.
+NEIGHBOR_SKIN = 0.2
+
+# Size limits (README, "Limits"): what one run may ask of LAMMPS and of the machine.
+# A grain costs about 1 kB in LAMMPS (sphere atom, contact history, neighbour lists).
+MAX_GRAINS = 10_000_000
+# LAMMPS reads step counts (run N, every N) as 32-bit integers.
+MAX_RUN_STEPS = 2**31 - 1
+# The initial box, L x H x gap in d^3 (H: the square array's height): LAMMPS bins it for
+# its neighbour lists, about 6 bins per d^3; 1e8 d^3 holds 10 million grains at the
+# default spacing with room to spare.
+MAX_BOX_VOLUME = 1e8
+MAX_PROFILE_BINS = 100_000
 
 
 def _require(ok: bool, key: str, value: object, rule: str) -> None:
     if not ok:
         raise ConfigError(key, value, rule)
+
+
+def _require_steps(key: str, value: int) -> None:
+    """A step count LAMMPS can take: at most 2^31 - 1 (``run N``, ``every N``)."""
+    _require(
+        value <= MAX_RUN_STEPS,
+        key,
+        value,
+        f"must be at most {MAX_RUN_STEPS}: LAMMPS takes step counts as 32-bit integers "
+        "(split a longer stage into shorter runs)",
+    )
+
+
+STEP_COUNTS = (
+    "settle_steps", "transient_steps", "average_steps", "sample_every", "block_steps",
+    "thermo_every",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -154,6 +185,12 @@ class Grains:
             f"diameters need 0 < d_min <= d_max (d_min = {self.d_min})",
         )
         _require(self.count > 0, "grains.count", self.count, "must be > 0")
+        _require(
+            self.count <= MAX_GRAINS,
+            "grains.count",
+            self.count,
+            f"at most {MAX_GRAINS} grains (about 1 kB each in LAMMPS)",
+        )
 
     @property
     def mean_disc_area(self) -> float:
@@ -230,16 +267,11 @@ class Protocol:
             "must be > 0: grains with no out-of-plane velocity never touch a sidewall",
         )
         _require(self.bed_tolerance >= 0, p + "bed_tolerance", self.bed_tolerance, "must be >= 0")
-        for name in (
-            "settle_steps",
-            "transient_steps",
-            "average_steps",
-            "sample_every",
-            "block_steps",
-            "thermo_every",
-        ):
+        for name in STEP_COUNTS:
             _require(getattr(self, name) > 0, p + name, getattr(self, name), "must be > 0")
         _require(self.restart_every >= 0, p + "restart_every", self.restart_every, "must be >= 0")
+        for name in (*STEP_COUNTS, "restart_every"):
+            _require_steps(p + name, getattr(self, name))
         _require(
             self.block_steps % self.thermo_every == 0,
             p + "block_steps",
@@ -288,6 +320,7 @@ class Output:
     def __post_init__(self) -> None:
         _require(self.bin_width > 0, "output.bin_width", self.bin_width, "must be > 0")
         _require(self.dump_every >= 0, "output.dump_every", self.dump_every, "must be >= 0")
+        _require_steps("output.dump_every", self.dump_every)
 
 
 STEADY_MODES = ("detect", "fixed")
@@ -326,6 +359,7 @@ class Steady:
             self.max_transient_steps,
             "must be > 0",
         )
+        _require_steps("steady.max_transient_steps", self.max_transient_steps)
         _require(
             self.min_effective_samples >= 2,
             "steady.min_effective_samples",
@@ -335,6 +369,38 @@ class Steady:
         _require(
             self.arrested_speed >= 0, "steady.arrested_speed", self.arrested_speed, "must be >= 0"
         )
+
+
+@dataclass(frozen=True)
+class InitialArray:
+    """The initial square array in the mid-plane: ``columns`` per row at ``spacing`` (the
+    periodic length holds a whole number of them), ``full_rows`` and a last row of
+    ``partial_row`` grains. Lengths in d."""
+
+    columns: int
+    spacing: float
+    full_rows: int
+    partial_row: int
+
+    @classmethod
+    def of(cls, count: int, length: float, min_spacing: float) -> InitialArray:
+        columns = max(1, math.floor(length / min_spacing))
+        full_rows, partial = divmod(count, columns)
+        return cls(columns, length / columns, full_rows, partial)
+
+    @property
+    def rows(self) -> int:
+        return self.full_rows + (1 if self.partial_row else 0)
+
+    @property
+    def height(self) -> float:
+        """Top of the array: rows x spacing."""
+        return self.rows * self.spacing
+
+    @property
+    def box_height(self) -> float:
+        """Height of the box LAMMPS builds: one spacing above the array."""
+        return self.height + self.spacing
 
 
 @dataclass(frozen=True)
@@ -386,6 +452,33 @@ class SimulationConfig:
             f"{need // 2} grains of d_min = {g.d_min:g}, and at least as many must lie on it "
             f"(count >= {need})",
         )
+        _require(
+            pr.bed_tolerance < g.d_min,
+            "protocol.bed_tolerance",
+            pr.bed_tolerance,
+            f"must be below d_min = {g.d_min:g}: a grain whose lowest point is within it of "
+            "the floor is glued, so a tolerance of a grain or more glues grains resting on "
+            "other grains (a large one glues every grain and nothing is left to flow)",
+        )
+        array = self.initial_array
+        volume = geo.length * array.box_height * geo.gap
+        _require(
+            volume <= MAX_BOX_VOLUME,
+            "grains.count",
+            g.count,
+            f"the initial box (L x H x gap = {geo.length:.4g} x {array.box_height:.4g} x "
+            f"{geo.gap:.4g} d, H for {array.rows} rows of {array.columns} grains at spacing "
+            f"{array.spacing:.4g} d) is {volume:.3g} d^3, more than the {MAX_BOX_VOLUME:g} d^3 "
+            "LAMMPS is given here (it bins the box for its neighbour lists)",
+        )
+        bins = (array.height + 2.0) / self.output.bin_width
+        _require(
+            bins <= MAX_PROFILE_BINS,
+            "output.bin_width",
+            self.output.bin_width,
+            f"gives {bins:.3g} profile bins over the {array.height + 2.0:.4g} d the profiles "
+            f"span; at most {MAX_PROFILE_BINS}",
+        )
         short = self.shortest_contact
         _require(
             short.steps_per_contact >= contact.MIN_STEPS_PER_CONTACT,
@@ -394,6 +487,22 @@ class SimulationConfig:
             f"resolves the shortest contact ({short.name}, t_c = {short.contact_time:.3g}) in "
             f"{short.steps_per_contact:.1f} steps; at least {contact.MIN_STEPS_PER_CONTACT:g} "
             "are needed",
+        )
+        _require(
+            pr.initial_speed * pr.timestep < NEIGHBOR_SKIN,
+            "protocol.initial_speed",
+            pr.initial_speed,
+            f"a grain must move less than the neighbour skin ({NEIGHBOR_SKIN:g} d) in a time "
+            f"step (initial_speed x timestep < {NEIGHBOR_SKIN:g}, here "
+            f"{NEIGHBOR_SKIN / pr.timestep:.4g} sqrt(gd)), or LAMMPS's neighbour lists "
+            "miss contacts",
+        )
+
+    @property
+    def initial_array(self) -> InitialArray:
+        """The square array the grains start on (the deck's build stage)."""
+        return InitialArray.of(
+            self.grains.count, self.geometry.length, self.protocol.lattice_spacing
         )
 
     @property
@@ -552,9 +661,15 @@ def _resolve_pile_height(merged: dict, typed: dict, grains: Grains) -> None:
         )
     _require(height > 0, "grains.pile_height", height, "must be > 0")
     length = typed["geometry"].get("length", Geometry.length)
-    typed["grains"]["count"] = max(
-        1, round(height * length * SETTLED_DISC_FRACTION / grains.mean_disc_area)
+    count = height * length * SETTLED_DISC_FRACTION / grains.mean_disc_area
+    _require(
+        count <= MAX_GRAINS,
+        "grains.pile_height",
+        height,
+        f"gives {count:.3g} grains in a {length:g} d cell; at most {MAX_GRAINS} grains "
+        "(about 1 kB each in LAMMPS)",
     )
+    typed["grains"]["count"] = max(1, round(count))
 
 
 def load_config(
@@ -572,6 +687,12 @@ def read_toml(path: str | Path, what: str) -> dict[str, Any]:
         return tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise ConfigError(what, str(path), "no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(what, str(path), "is a directory, not a TOML file") from None
+    except UnicodeDecodeError:
+        raise ConfigError(what, str(path), "is not a text (UTF-8) TOML file") from None
+    except OSError as exc:
+        raise ConfigError(what, str(path), f"cannot be read: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(what, str(path), f"is not valid TOML: {exc}") from None
 

@@ -20,7 +20,7 @@ from markupsafe import Markup
 
 import lammps_heap
 from lammps_heap import contact
-from lammps_heap.config import SETTLED_DISC_FRACTION, SimulationConfig
+from lammps_heap.config import NEIGHBOR_SKIN, SETTLED_DISC_FRACTION, SimulationConfig
 from lammps_heap.errors import DeckError
 
 HEAP_TEMPLATE = "heap.lmp.j2"
@@ -39,9 +39,6 @@ ALLOWED_WORDS = frozenset(
 )
 STAGE_MARK = re.compile(r"^# @stage (\w+)\s*$", re.MULTILINE)
 STAGES = ("build", "settle", "glue", "tilt", "flow", "measure", "finish")
-# Neighbour skin, in d: a fifth of the mean diameter is the usual choice for granular
-# flows (LAMMPS examples use 0.2-0.3 d); flowing grains move < 0.01 d per step here.
-NEIGHBOR_SKIN = 0.2
 # The creep monitor watches the lowest third of the pile (shared/notes/physics.md: the
 # creep zone is the slowest part of the flow to settle).
 CREEP_MONITOR_FRACTION = 1.0 / 3.0
@@ -80,11 +77,10 @@ class Layout:
 def layout(config: SimulationConfig) -> Layout:
     """Derive the deck's geometry and protocol numbers from a validated configuration."""
     g, geo, pr, out = config.grains, config.geometry, config.protocol, config.output
-    columns = max(1, math.floor(geo.length / pr.lattice_spacing))
-    spacing = geo.length / columns
-    full_rows, partial = divmod(g.count, columns)
-    rows = full_rows + (1 if partial else 0)
-    lattice_top = rows * spacing
+    array = config.initial_array
+    columns, spacing = array.columns, array.spacing
+    full_rows, partial = array.full_rows, array.partial_row
+    lattice_top = array.height
     settled = g.count * g.mean_disc_area / (SETTLED_DISC_FRACTION * geo.length)
     profile_top = out.bin_width * math.ceil((lattice_top + 2.0) / out.bin_width)
     # velocity create sets sum(1/2 m v^2) = 3/2 N T: T = <m> v_rms^2 gives each component

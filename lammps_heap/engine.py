@@ -7,7 +7,8 @@ monitored series, decide whether the flow is steady, checkpoint, and stop cleanl
 Ctrl-C or SIGTERM. The few commands it adds (chunked runs, checkpoints, the stop vote) are
 in templates/engine.lmp.j2.
 
-Resuming reads the newest checkpoint, replays the definitions of the stages already run
+Resuming reads the newest checkpoint that matches its record (rundir.inspect: a damaged
+one is set aside, never deleted), replays the definitions of the stages already run
 (fixes, computes, variables, pair and neighbour settings; not the commands that change
 the state: create_atoms, set, velocity, group, run), and goes on from there.
 """
@@ -23,7 +24,6 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,8 +34,9 @@ from lammps_heap import rundir
 from lammps_heap.bed import BedCoverage, bed_coverage
 from lammps_heap.config import SimulationConfig, load_config, to_toml
 from lammps_heap.deck import environment, render_deck, split_stages
-from lammps_heap.errors import ConfigError, RunError
-from lammps_heap.reporters import Reporter, default_reporters
+from lammps_heap.errors import ConfigError, RunDirError, RunError
+from lammps_heap.reporters import Reporter, RunLog, default_reporters
+from lammps_heap.rundir import Progress
 from lammps_heap.steady import MONITORED, SteadyState, detect_steady
 
 # Commands that define rather than change the state: replayed after read_restart.
@@ -50,24 +51,6 @@ REPLAY_COMMANDS = frozenset(
 MONITOR_COLUMNS = ("step", "time", *MONITORED, "n_wall_lo", "n_wall_hi")
 CHECKPOINTS_KEPT = 2
 BED_TYPE = 2  # the atom type of the glued bed (templates/heap.lmp.j2, stage glue)
-
-
-@dataclass
-class Progress:
-    """Where a run is; saved in state.json with every checkpoint."""
-
-    stage: str = "build"
-    stage_done: bool = False
-    stage_start: int = 0
-    step: int = 0
-    tilt_step: int | None = None
-    window_start: int | None = None
-    steady: dict[str, Any] | None = None
-    outcome: str | None = None  # arrested / not_steady, decided in the flow stage
-    bed: dict[str, Any] | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
 
 
 def deck_commands(text: str) -> list[str]:
@@ -187,15 +170,17 @@ class HeapRun:
         self._write(rundir.MONITOR, "\n".join(lines) + "\n")
 
     def _checkpoint(self) -> None:
+        """Write a checkpoint (under a temporary name, renamed once complete), then its
+        record (checkpoint.STEP.json and state.json); keep the newest two."""
         step = self.progress.step
         self._command(self.templates.checkpoint(step))
         self._write_monitor()
         if self.rank == 0:
-            rundir.atomic_write_json(
-                self.run_dir / rundir.STATE, {"checkpoint": step, **self.progress.to_dict()}
-            )
-            for _, old in list(rundir.iter_checkpoints(self.run_dir))[CHECKPOINTS_KEPT:]:
-                old.unlink(missing_ok=True)
+            path = rundir.checkpoint_path(self.run_dir, step)
+            os.replace(path.with_name(path.name + ".tmp"), path)
+            rundir.write_checkpoint_record(self.run_dir, step, self.progress.to_dict())
+            for old, _ in list(rundir.iter_checkpoints(self.run_dir))[CHECKPOINTS_KEPT:]:
+                rundir.remove_checkpoint(self.run_dir, old)
 
     def _log(self, text: str) -> None:
         for reporter in self.reporters:
@@ -206,7 +191,10 @@ class HeapRun:
         """Run (or resume) the point; returns the summary written to summary.json."""
         started = time.monotonic()
         status, message, lammps_message = "running", "", ""
-        deck = (self.run_dir / rundir.DECK).read_text()
+        try:
+            deck = (self.run_dir / rundir.DECK).read_text()
+        except OSError as exc:
+            raise RunDirError(str(self.run_dir), f"cannot read deck.lmp: {exc.strerror}") from None
         stages = split_stages(deck)
         cwd = os.getcwd()
         os.chdir(self.run_dir)
@@ -244,13 +232,17 @@ class HeapRun:
 
     def _execute(self, stages: dict[str, str], resume: bool) -> tuple[str, str]:
         names = list(stages)
-        state = rundir.read_json(self.run_dir / rundir.STATE) if resume else None
-        if state is None:
+        if resume:
+            # plan_run chose this checkpoint (and set aside damaged ones): every MPI rank
+            # finds the same one.
+            checkpoint = rundir.inspect(self.run_dir, check_lock=False, verify=False).resume
+            if checkpoint is None:
+                raise RunError(f"nothing to resume from in {self.run_dir}")
+            first = self._resume_from(checkpoint, stages)
+            inside = True
+        else:
             self._open_lammps(append_log=False)
             first, inside = 0, False
-        else:
-            first = self._resume_from(state, stages)
-            inside = True
         for index in range(first, len(names)):
             name = names[index]
             if name == "measure" and self.progress.outcome is not None:
@@ -267,12 +259,18 @@ class HeapRun:
             self.progress.stage_done = True
             if name == "build":
                 self._command(self.templates.vote_setup())
-            elif name == "glue":
+            elif name == "glue" and not replayed:
                 self.progress.bed = {
                     "grains": int(self._variable("n_bed")),
                     "mobile": int(self._variable("n_mobile")),
                     **self._bed_coverage().to_dict(),
                 }
+                if self.progress.bed["mobile"] == 0:
+                    raise RunError(
+                        f"the bed took all {self.progress.bed['grains']} grains "
+                        f"(protocol.bed_tolerance = {self.config.protocol.bed_tolerance:g}): "
+                        "nothing is left to flow"
+                    )
                 self._log(
                     f"bed: {self.progress.bed['grains']} grains, largest gap "
                     f"{self.progress.bed['largest_gap']:.3f} d, "
@@ -286,12 +284,14 @@ class HeapRun:
             return "not_steady", f"not stationary {limit} steps after the tilt: {reason}"
         return "done", "finished"
 
-    def _resume_from(self, state: dict[str, Any], stages: dict[str, str]) -> int:
+    def _resume_from(self, checkpoint: rundir.Checkpoint, stages: dict[str, str]) -> int:
         """Read the checkpoint, replay the definitions of the stages run so far; returns
         the index of the stage to go on with (its definitions already replayed)."""
         names = list(stages)
-        self.progress = Progress(**{k: v for k, v in state.items() if k != "checkpoint"})
-        self.monitor = _read_monitor(self.run_dir / rundir.MONITOR, self.progress.step)
+        self.progress = checkpoint.progress
+        self.monitor, dropped = _read_monitor(self.run_dir / rundir.MONITOR, self.progress.step)
+        if dropped:
+            self._log(f"monitor.csv: {dropped} unreadable lines dropped")
         if self.rank == 0:
             rundir.set_aside_for_resume(self.run_dir, self.progress.step)
         self._open_lammps(append_log=True)
@@ -478,15 +478,25 @@ class HeapRun:
         }
 
 
-def _read_monitor(path: Path, up_to: int) -> list[dict[str, float]]:
-    if not path.exists():
-        return []
-    lines = path.read_text().splitlines()
-    names = lines[0].split(",")
-    rows = [dict(zip(names, map(float, line.split(",")), strict=True)) for line in lines[1:]]
-    for row in rows:
+def _read_monitor(path: Path, up_to: int) -> tuple[list[dict[str, float]], int]:
+    """monitor.csv's rows up to step ``up_to``, and how many lines could not be read (a
+    damaged file loses those samples, not the run)."""
+    try:
+        lines = path.read_text(errors="replace").splitlines()
+    except OSError:
+        return [], 0
+    rows, dropped = [], 0
+    for line in lines[1:]:
+        try:
+            values = [float(v) for v in line.split(",")]
+            row = dict(zip(MONITOR_COLUMNS, values, strict=True))
+        except ValueError:
+            dropped += 1
+            continue
         row["step"] = int(row["step"])
-    return [r for r in rows if r["step"] <= up_to]
+        if row["step"] <= up_to:
+            rows.append(row)
+    return rows, dropped
 
 
 def _lammps_error(exc: BaseException, run_dir: Path) -> str:
@@ -519,24 +529,28 @@ KNOWN_FILES = (
 )  # fmt: skip
 
 
-def prepare_run_dir(config: SimulationConfig, run_dir: Path, force: bool) -> None:
-    """Make ``run_dir`` ready for a fresh run: refuse to overwrite a finished or
-    interrupted run unless ``force``; write the deck and the resolved configuration."""
+def prepare_run_dir(
+    config: SimulationConfig, run_dir: Path, force: bool, keep_log: bool = False
+) -> None:
+    """Make ``run_dir`` ready for a fresh run: refuse to overwrite anything that holds a
+    run (finished, interrupted or damaged) unless ``force``; write the deck and the
+    resolved configuration. ``keep_log``: keep run.log (a resume that starts over)."""
     run_dir.mkdir(parents=True, exist_ok=True)
-    summary = rundir.read_json(run_dir / rundir.SUMMARY)
-    state = rundir.read_json(run_dir / rundir.STATE)
-    if (summary or state) and not force:
-        status = (summary or {}).get("status", "interrupted")
-        if status in ("interrupted", "running"):
+    found = rundir.inspect(run_dir, check_lock=False, verify=False)
+    if found.status != "pending" and not force:
+        if found.status == "interrupted":
             hint = "resume it (--resume) or start over (--force)"
+        elif found.status == "damaged":
+            hint = f"{found.note}"
         else:
             hint = "overwrite it with --force"
-        raise ConfigError("--out", str(run_dir), f"holds a run with status {status}; {hint}")
+        raise ConfigError("--out", str(run_dir), f"holds a run with status {found.status}; {hint}")
     for name in KNOWN_FILES:
-        (run_dir / name).unlink(missing_ok=True)
+        if not (keep_log and name == rundir.RUN_LOG):
+            (run_dir / name).unlink(missing_ok=True)
     for name in rundir.BLOCK_FILES:
         (run_dir / (name + rundir.OLD_SUFFIX)).unlink(missing_ok=True)
-    for _, path in rundir.iter_checkpoints(run_dir):
+    for path in run_dir.glob("checkpoint.*"):  # checkpoints, records, damaged ones set aside
         path.unlink()
     header = {
         "lammps_heap": lammps_heap.__version__,
@@ -555,7 +569,11 @@ def plan_run(
 
     A fresh run writes the deck and the resolved configuration (refusing a directory
     that holds a run unless ``force``). A resume reloads the configuration that ran and
-    goes on from the newest checkpoint, or starts over when there is none yet.
+    goes on from the newest checkpoint that matches its record, setting damaged newer
+    ones aside (``NAME.damaged``); it starts over only when the run stopped before its
+    first checkpoint with nothing to lose, and refuses (RunDirError, nothing changed) a
+    run it cannot go on with: finished but without a readable summary, or with no
+    readable checkpoint. What it finds and does goes to run.log and stderr.
     """
     run_dir = Path(run_dir)
     if not resume:
@@ -563,19 +581,40 @@ def plan_run(
             raise ValueError("a fresh run needs a configuration")
         prepare_run_dir(config, run_dir, force)
         return config, run_dir, False
-    summary = rundir.read_json(run_dir / rundir.SUMMARY) or {}
-    if summary.get("status") in rundir.FINISHED:
-        raise ConfigError(
-            "--resume", str(run_dir), f"holds a finished run (status {summary['status']})"
-        )
     if not (run_dir / rundir.CONFIG).exists():
         raise ConfigError("--resume", str(run_dir), "holds no run (no config.toml)")
+    found = rundir.inspect(run_dir, check_lock=False)
+    if found.status in rundir.FINISHED:
+        raise ConfigError("--resume", str(run_dir), f"holds a finished run (status {found.status})")
+    if found.status == "damaged":
+        raise RunDirError(str(run_dir), found.note)
     config = load_config(run_dir / rundir.CONFIG)
-    state = rundir.read_json(run_dir / rundir.STATE)
-    if state is None or not (run_dir / f"checkpoint.{state['checkpoint']}.restart").exists():
-        prepare_run_dir(config, run_dir, force=True)  # killed before its first checkpoint
+    if found.resume is None:  # stopped before its first checkpoint: nothing to lose
+        prepare_run_dir(config, run_dir, force=True, keep_log=True)
+        _tell(run_dir, "no checkpoint yet: starting over from step 0")
         return config, run_dir, False
+    if not (run_dir / rundir.DECK).exists():
+        raise RunDirError(str(run_dir), (
+            "deck.lmp, the deck this run started with and a resume replays, is missing; "
+            f"restore it with: lammps-heap deck {run_dir / rundir.CONFIG} -o "
+            f"{run_dir / rundir.DECK} (the same package version renders the same deck), or "
+            "start over with --force"
+        ))  # fmt: skip
+    for note in found.findings:
+        _tell(run_dir, f"found: {note}")
+    for checkpoint in found.skipped:
+        aside = checkpoint.path.with_name(checkpoint.path.name + rundir.DAMAGED_SUFFIX)
+        os.replace(checkpoint.path, aside)
+        _tell(run_dir, f"{checkpoint.path.name} set aside as {aside.name}")
+    if found.findings:
+        _tell(run_dir, f"resuming from {found.resume.path.name} and its record")
     return config, run_dir, True
+
+
+def _tell(run_dir: Path, text: str) -> None:
+    """Say what a resume found or did: in run.log and on stderr."""
+    RunLog(run_dir).message(text)
+    print(f"lammps-heap: {run_dir}: {text}", file=sys.stderr)
 
 
 def run_point(

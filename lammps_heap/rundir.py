@@ -6,16 +6,24 @@ crash never leaves half a summary. LAMMPS's own output files (series.dat, profil
 grains.dump) are made of blocks, one per output step; when a run resumes from a
 checkpoint at step S, the blocks after S are dropped from the old files and the new
 blocks appended, so the result is what a straight run would have written.
+
+Each checkpoint has a record beside it (checkpoint.STEP.json: where the run was, and the
+checkpoint's size and sha256), so a resume can tell a damaged checkpoint from a good one
+and needs no state.json; :func:`inspect` says what a directory holds and where a resume
+would start, without changing anything.
 """
 
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import json
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -66,10 +74,12 @@ def atomic_write_json(path: str | Path, data: Any) -> Path:
 
 
 def read_json(path: str | Path) -> dict[str, Any] | None:
+    """A JSON object from ``path``; None when it is missing, unreadable or not an object."""
     try:
-        return json.loads(Path(path).read_text())
-    except (FileNotFoundError, json.JSONDecodeError):
+        data = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
         return None
+    return data if isinstance(data, dict) else None
 
 
 def split_blocks(text: str, kind: str) -> tuple[list[str], list[tuple[int, list[str]]]]:
@@ -199,6 +209,11 @@ def locked(run_dir: str | Path, create: bool = True) -> Iterator[Path]:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             raise RunInProgress(str(run_dir), lock_holder(run_dir)) from None
+        except OSError as exc:  # e.g. Lustre mounted without -o flock
+            raise RunDirError(
+                str(run_dir), f"cannot be locked: {exc.strerror} (the filesystem must support "
+                "flock: README, \"Where it runs\")",
+            ) from None  # fmt: skip
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
         try:
@@ -229,6 +244,272 @@ def is_locked(run_dir: str | Path) -> bool:
         fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
     except BlockingIOError:
         return True
+    except OSError:  # no flock on this filesystem: no run can hold a lock here either
+        return False
     finally:
         os.close(fd)  # closing drops a lock we may have taken
     return False
+
+
+# --------------------------------------------------------------------------- checkpoints
+STAGES = ("build", "settle", "glue", "tilt", "flow", "measure", "finish")
+DAMAGED_SUFFIX = ".damaged"
+_FINAL_STATUS_LINE = re.compile(r"\bstatus (done|arrested|not_steady|failed): ")
+
+
+@dataclass
+class Progress:
+    """Where a run is; saved with every checkpoint (its record and state.json)."""
+
+    stage: str = "build"
+    stage_done: bool = False
+    stage_start: int = 0
+    step: int = 0
+    tilt_step: int | None = None
+    window_start: int | None = None
+    steady: dict[str, Any] | None = None
+    outcome: str | None = None  # arrested / not_steady, decided in the flow stage
+    bed: dict[str, Any] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+    @classmethod
+    def from_record(cls, record: dict[str, Any]) -> Progress:
+        """The progress saved in a checkpoint record; ValueError when it is not one."""
+        types = {
+            "stage": str, "stage_done": bool, "stage_start": int, "step": int,
+            "tilt_step": (int, type(None)), "window_start": (int, type(None)),
+            "steady": (dict, type(None)), "outcome": (str, type(None)),
+            "bed": (dict, type(None)),
+        }  # fmt: skip
+        values = {}
+        for f in fields(cls):
+            if f.name not in record:
+                if f.name in ("stage", "step"):
+                    raise ValueError(f"no {f.name!r}")
+                continue
+            value = record[f.name]
+            bad_bool = isinstance(value, bool) and types[f.name] is not bool
+            if bad_bool or not isinstance(value, types[f.name]):
+                raise ValueError(f"{f.name!r} is {value!r}")
+            values[f.name] = value
+        if values["stage"] not in STAGES:
+            raise ValueError(f"unknown stage {values['stage']!r}")
+        return cls(**values)
+
+
+def checkpoint_path(run_dir: Path, step: int) -> Path:
+    return Path(run_dir) / f"checkpoint.{step}.restart"
+
+
+def record_path(run_dir: Path, step: int) -> Path:
+    return Path(run_dir) / f"checkpoint.{step}.json"
+
+
+def _sha256(path: Path) -> str:
+    with open(path, "rb") as handle:
+        return hashlib.file_digest(handle, "sha256").hexdigest()
+
+
+def write_checkpoint_record(run_dir: Path, step: int, progress: dict[str, Any]) -> dict:
+    """Record a checkpoint just written: checkpoint.STEP.json and state.json get where
+    the run is and the checkpoint's size and sha256. Returns the record."""
+    path = checkpoint_path(run_dir, step)
+    record = {
+        "checkpoint": step,
+        **progress,
+        "size": path.stat().st_size,
+        "sha256": _sha256(path),
+    }
+    atomic_write_json(record_path(run_dir, step), record)
+    atomic_write_json(Path(run_dir) / STATE, record)
+    return record
+
+
+def remove_checkpoint(run_dir: Path, step: int) -> None:
+    """Delete an old checkpoint and its record (the engine keeps the newest two)."""
+    checkpoint_path(run_dir, step).unlink(missing_ok=True)
+    record_path(run_dir, step).unlink(missing_ok=True)
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """A checkpoint file: its step, its record (None when it has none) and, when it
+    cannot be resumed from, why not (``problem``)."""
+
+    step: int
+    path: Path
+    record: dict[str, Any] | None
+    problem: str = ""
+
+    @property
+    def progress(self) -> Progress:
+        assert self.record is not None and not self.problem
+        return Progress.from_record(self.record)
+
+
+def _record_problem(record: dict[str, Any] | None, step: int) -> str:
+    if record is None:
+        return "is not a JSON object"
+    if record.get("checkpoint") != step:
+        return f"names checkpoint {record.get('checkpoint')!r}"
+    try:
+        progress = Progress.from_record(record)
+    except ValueError as exc:
+        return f"is of the wrong shape ({exc})"
+    if progress.step != step:
+        return f"says step {progress.step}"
+    return ""
+
+
+def read_checkpoints(run_dir: Path, verify: bool = True) -> tuple[list[Checkpoint], list[str]]:
+    """Every checkpoint of ``run_dir``, newest first, each with its record and what is
+    wrong with it; and what was found wrong with state.json. A checkpoint is checked
+    against its record (size always, sha256 when ``verify``); a checkpoint without a
+    record of its own (written before records existed) is taken on state.json's word."""
+    run_dir = Path(run_dir)
+    notes: list[str] = []
+    state_file = run_dir / STATE
+    state = read_json(state_file)
+    if state_file.exists() and state is None:
+        notes.append("state.json is damaged (not a JSON object)")
+    elif not state_file.exists():
+        notes.append("state.json is missing")
+    found = []
+    for step, path in iter_checkpoints(run_dir):
+        own = record_path(run_dir, step)
+        record = read_json(own) if own.exists() else None
+        problem = ""
+        if own.exists() and record is None:
+            problem = f"has a damaged record ({own.name})"
+        elif record is None and state is not None and state.get("checkpoint") == step:
+            record = state  # an older run: state.json is the only record
+        elif record is None:
+            problem = "has no record (cut short when its run was killed?)"
+        if not problem:
+            problem = _record_problem(record, step)
+            problem = f"has a record that {problem}" if problem else ""
+        if not problem and record is not None and "size" in record:
+            size = path.stat().st_size
+            if size != record["size"]:
+                problem = f"is damaged ({size} bytes where its record says {record['size']})"
+            elif verify and _sha256(path) != record.get("sha256"):
+                problem = "is damaged (its sha256 differs from its record's)"
+        found.append(Checkpoint(step, path, record, problem))
+    if state is not None:
+        step = state.get("checkpoint")
+        problem = _record_problem(state, step) if _is_int(step) else f"names checkpoint {step!r}"
+        if problem:
+            notes.append(f"state.json {problem}")
+        elif not checkpoint_path(run_dir, step).exists():
+            notes.append(f"state.json names checkpoint.{step}.restart, which is missing")
+    return found, notes
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def finished_evidence(run_dir: Path) -> str:
+    """What says that a run finished although its summary.json does not: final.restart,
+    or a final status line in run.log ("" when nothing does)."""
+    run_dir = Path(run_dir)
+    evidence = []
+    if (run_dir / "final.restart").exists():
+        evidence.append("final.restart is written")
+    try:
+        lines = (run_dir / RUN_LOG).read_text(errors="replace").splitlines()
+    except OSError:
+        lines = []
+    for line in reversed(lines):
+        if " status " in line:
+            match = _FINAL_STATUS_LINE.search(line)
+            if match:
+                evidence.append(f"run.log says status {match.group(1)}")
+            break
+    return " and ".join(evidence)
+
+
+@dataclass(frozen=True)
+class Found:
+    """What a run directory holds (:func:`inspect`).
+
+    ``status``: ``pending`` (nothing run), ``running`` (locked by a live process),
+    ``interrupted`` (resumable: from ``resume``, or from step 0 when that is None and
+    there is nothing to lose), ``damaged`` (cannot go on without starting over), or the
+    finished status of its summary. ``note`` says what was found and what to do;
+    ``findings`` lists what a resume skips (damaged checkpoints, state.json).
+    """
+
+    status: str
+    note: str = ""
+    resume: Checkpoint | None = None
+    findings: tuple[str, ...] = field(default_factory=tuple)
+    skipped: tuple[Checkpoint, ...] = field(default_factory=tuple)
+
+
+def inspect(run_dir: str | Path, *, check_lock: bool = True, verify: bool = True) -> Found:
+    """What ``run_dir`` holds and where a resume would start; changes nothing.
+
+    The order matters: a live run is left alone; a readable summary says how a run ended;
+    a run that finished but lost its summary is ``damaged`` (never silently rerun); else
+    the newest checkpoint that matches its record is where a resume starts.
+    """
+    run_dir = Path(run_dir)
+    if check_lock and is_locked(run_dir):
+        pid = lock_holder(run_dir)
+        who = f"pid {pid}" if pid is not None else "pid unknown"
+        return Found("running", f"run in progress ({who}): left alone")
+    summary_file = run_dir / SUMMARY
+    summary = read_json(summary_file)
+    status = (summary or {}).get("status")
+    if status in FINISHED:
+        return Found(status, str((summary or {}).get("message", "")))
+    summary_note = ""
+    if summary_file.exists() and status not in STATUSES:
+        summary_note = "summary.json is damaged"
+    elif not summary_file.exists():
+        summary_note = "summary.json is missing"
+    if status != "interrupted":
+        evidence = finished_evidence(run_dir)
+        if evidence:
+            return Found("damaged", (
+                f"holds a run that finished ({evidence}) but {summary_note}; nothing was "
+                "changed: analyse its files as they are, or run it again from step 0 with "
+                "--force"
+            ))  # fmt: skip
+    checkpoints, notes = read_checkpoints(run_dir, verify=verify)
+    skipped: list[Checkpoint] = []
+    for cp in checkpoints:
+        if not cp.problem:
+            findings = [*notes, *(f"{c.path.name} {c.problem}" for c in skipped)]
+            return Found("interrupted", resume=cp, findings=tuple(findings),
+                         skipped=tuple(skipped))  # fmt: skip
+        skipped.append(cp)
+    if checkpoints:
+        problems = "; ".join(f"{c.path.name} {c.problem}" for c in checkpoints)
+        return Found("damaged", (
+            f"no readable checkpoint to resume from ({problems}"
+            + "".join(f"; {n}" for n in notes)
+            + "); nothing was changed: start over with --force"
+        ))  # fmt: skip
+    state_missing = "state.json is missing" in notes
+    if not state_missing:  # a state.json with no checkpoint: damage, not a young run
+        return Found("damaged", (
+            f"nothing to resume from ({'; '.join(notes)}, no checkpoint); nothing was "
+            "changed: start over with --force"
+        ))  # fmt: skip
+    started = [n for n in ("log.lammps", MONITOR) if (run_dir / n).exists()]
+    data = [
+        n for n in BLOCK_FILES if (run_dir / n).exists() or (run_dir / (n + OLD_SUFFIX)).exists()
+    ]
+    if data:
+        return Found("damaged", (
+            f"was stopped before its first checkpoint (no checkpoint, no state.json) but "
+            f"holds data ({', '.join(data)}): nothing to resume from; nothing was changed: "
+            "start over with --force"
+        ))  # fmt: skip
+    if started or status == "interrupted":
+        return Found("interrupted", "stopped before its first checkpoint: starts over")
+    return Found("pending")

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from lammps_heap import rundir
+from lammps_heap.children import die_with_parent
 from lammps_heap.config import (
     ALTERNATIVE_KEYS,
     SECTIONS,
@@ -52,7 +53,7 @@ from lammps_heap.config import (
     read_toml,
     to_toml,
 )
-from lammps_heap.errors import ConfigError, LammpsHeapError
+from lammps_heap.errors import ConfigError, LammpsHeapError, RunDirError, RunInProgress
 
 REPLICAS = "replicas"
 SWEEP_TABLES = ("base", "axes", "points")
@@ -73,7 +74,12 @@ PARAMETERS = (
 THETA, SEED = "protocol.theta", "protocol.seed"
 FINISHED_OK = ("done", "arrested", "not_steady")
 STOP_GRACE_S = 300.0  # after Ctrl-C: how long running points get to checkpoint and stop
+# A task that finds its point locked (a previous attempt whose worker died, checkpointing
+# on its SIGTERM) waits this long for it, then leaves the point alone.
+LOCK_WAIT_S = 300.0
 POLL_S = 0.5
+# Signals with which a run process is killed from outside (not a crash of its own).
+KILLS = (signal.SIGKILL, signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
 
 
 # ---------------------------------------------------------------------------- the grid
@@ -167,6 +173,12 @@ def _apply(base: dict[str, Any], values: Sequence[tuple[str, Any]]) -> dict[str,
     return data
 
 
+def _alternatives(name: str) -> set[str]:
+    """A setting and those it replaces (grains.count and grains.pile_height)."""
+    pair = {"grains.count", "grains.pile_height"}
+    return pair if name in pair else {name}
+
+
 def load_sweep(path: str | Path, overrides: Sequence[str] = ()) -> Sweep:
     """Read and validate a sweep file; ``overrides`` (``section.key=value``) apply to the
     base. Raises ConfigError naming the table, the point or the setting at fault."""
@@ -186,9 +198,6 @@ def sweep_from_dict(
     if not isinstance(base, dict):
         raise ConfigError("base", base, "must be a table holding a run configuration")
     base = copy.deepcopy(base)
-    for text in overrides:
-        section, key, value = parse_override(text)
-        base = _apply(base, [(f"{section}.{key}", value)])
 
     axes_table = data.get("axes", {})
     if not isinstance(axes_table, dict):
@@ -216,6 +225,21 @@ def sweep_from_dict(
                 raise ConfigError(
                     f"points[{n}].{name}", value, "is also an axis: set it in one place only"
                 )
+    if not axes and replicas == 1 and not any(explicit):
+        raise ConfigError(
+            "SWEEP", source, "has no [axes] and no [[points]]: nothing to sweep (one point "
+            "is `lammps-heap run CONFIG`); add [axes] or [[points]]",
+        )  # fmt: skip
+    varied = {name for point in explicit for name in point} | set(axes)
+    for text in overrides:
+        section, key, value = parse_override(text)
+        name = f"{section}.{key}"
+        if _alternatives(name) & varied:
+            raise ConfigError(
+                "--set", text, f"{name} varies in the sweep (an axis or a [[points]] key), "
+                "so --set would be overridden at every point: change it in the sweep file",
+            )  # fmt: skip
+        base = _apply(base, [(name, value)])
 
     names: list[str] = []
     for point in explicit:
@@ -260,24 +284,28 @@ def point_dir(out: Path, point: SweepPoint) -> Path:
     return Path(out) / POINTS_DIR / point.key
 
 
+def stored(run_dir: Path) -> rundir.Found:
+    """What a point's run directory holds (:func:`rundir.inspect`; checkpoints checked by
+    size: the run process checks their sha256 when it resumes)."""
+    return rundir.inspect(run_dir, verify=False)
+
+
 def stored_status(run_dir: Path) -> str:
-    """What a point's run directory holds: a finished status from summary.json,
-    ``interrupted`` (stopped or killed after it started), or ``pending``."""
-    summary = rundir.read_json(run_dir / rundir.SUMMARY) or {}
-    status = summary.get("status")
-    if status in rundir.STATUSES and status != "running":
-        return status
-    if (run_dir / rundir.STATE).exists() or (run_dir / "log.lammps").exists():
-        return "interrupted"
-    return "pending"
+    """A point's status from its run directory: ``running`` (locked by a live process),
+    a finished status from summary.json, ``interrupted`` (stopped or killed after it
+    started: resumable), ``damaged`` (cannot go on without starting over) or ``pending``."""
+    return stored(run_dir).status
 
 
 def prepare_store(sweep: Sweep, out: Path) -> None:
     """Make every point's directory: point.json (axis values) and, for a point not run
-    yet, its configuration (config.toml, which the engine rewrites with versions)."""
+    yet, its configuration (config.toml, which the engine rewrites with versions). A
+    point that a live process is running is left alone."""
     for point in sweep.points:
         path = point_dir(out, point)
         path.mkdir(parents=True, exist_ok=True)
+        if rundir.is_locked(path):
+            continue
         doc = {
             "hash": point.key,
             "group": point.group,
@@ -321,44 +349,129 @@ def write_index(sweep: Sweep, out: Path, status: dict[str, str], notes: dict[str
 
 
 def read_index(out: Path) -> dict[str, Any]:
-    doc = rundir.read_json(Path(out) / INDEX)
-    if doc is None:
+    """SWEEP_DIR/index.json; ConfigError when it is missing or damaged."""
+    path = Path(out) / INDEX
+    doc = rundir.read_json(path)
+    if doc is None and path.exists():
+        raise ConfigError("SWEEP_DIR", str(out), "its index.json is damaged (run the sweep again "
+                          "to rewrite it)")  # fmt: skip
+    if doc is None or not isinstance(doc.get("axes", []), list):
         raise ConfigError("SWEEP_DIR", str(out), "holds no index.json (not a sweep directory)")
     return doc
 
 
+def check_stored_results(out: Path) -> None:
+    """Check that a sweep directory's results.csv can be drawn from (``plot``): it reads
+    as CSV with a row per point and the hash, status, dir and parameter columns, the
+    parameters numbers. ConfigError / RunDirError saying what is wrong otherwise."""
+    import pandas as pd
+
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError("SWEEP_DIR", str(out), "is not a directory")
+    axes = read_index(out).get("axes", [])
+    path = out / RESULTS_CSV
+    if not path.exists():
+        raise ConfigError("SWEEP_DIR", str(out), "holds no results.csv (run the sweep first)")
+    fix = "run the sweep again to rewrite it"
+    try:
+        table = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise RunDirError(str(out), f"results.csv cannot be read ({exc}); {fix}") from None
+    needed = ["hash", "group", "replica", "status", "dir", *parameter_columns(axes)]
+    missing = [c for c in needed if c not in table.columns]
+    if missing:
+        raise RunDirError(str(out), f"results.csv lacks the columns {', '.join(missing)}; {fix}")
+    if table.empty:
+        raise RunDirError(str(out), f"results.csv has no rows; {fix}")
+    for name in [*parameter_columns(axes), "replica", *QUANTITIES]:
+        if name in table and pd.to_numeric(table[name], errors="coerce").isna().gt(
+                table[name].isna()).any():  # fmt: skip
+            raise RunDirError(str(out), f"results.csv: column {name} holds non-numbers; {fix}")
+
+
 @dataclass(frozen=True)
 class Job:
-    """A point to run: ``resume`` continues its checkpoint, else a fresh run."""
+    """A point to run: ``resume`` continues its checkpoint, else a fresh run (as planned;
+    the task decides again when it starts, from what the directory holds then)."""
 
     point: SweepPoint
     run_dir: Path
     resume: bool
+    retry_failed: bool = False
 
     def command(self) -> list[str]:
-        if self.resume:
-            argv = ["run", "--resume", str(self.run_dir)]
-        else:
-            argv = ["run", str(self.run_dir / rundir.CONFIG), "--out", str(self.run_dir), "--force"]
-        return [sys.executable, "-m", "lammps_heap", *argv, "--quiet"]
+        return _command(self.run_dir, resume=self.resume, force=self.retry_failed)
 
 
-def plan_jobs(sweep: Sweep, out: Path, retry_failed: bool) -> tuple[list[Job], dict[str, str]]:
+def _command(run_dir: Path, resume: bool, force: bool, ranks: int = 1) -> list[str]:
+    if resume:
+        argv = ["run", "--resume", str(run_dir)]
+    else:
+        argv = ["run", str(run_dir / rundir.CONFIG), "--out", str(run_dir)]
+        argv += ["--force"] if force else []
+    argv += ["--ranks", str(ranks)] if ranks > 1 else []
+    return [sys.executable, "-m", "lammps_heap", *argv, "--quiet"]
+
+
+def _killed_with_checkpoint(run_dir: Path) -> bool:
+    """A failed point that was killed or crashed (no LAMMPS error) and holds a checkpoint
+    it can resume from: a retry resumes it rather than start it over."""
+    summary = rundir.read_json(run_dir / rundir.SUMMARY) or {}
+    if summary.get("status") != "failed" or summary.get("lammps_message"):
+        return False
+    if rundir.finished_evidence(run_dir):  # the engine itself ended it: not a kill
+        return False
+    checkpoints, _ = rundir.read_checkpoints(run_dir, verify=False)
+    return any(not cp.problem for cp in checkpoints)
+
+
+def plan_jobs(
+    sweep: Sweep, out: Path, retry_failed: bool, notes: dict[str, str] | None = None
+) -> tuple[list[Job], dict[str, str]]:
     """Which points to run: finished ones (done/arrested/not_steady) are skipped,
-    interrupted ones resumed, pending ones started, failed ones rerun from scratch only
-    with ``retry_failed``. Returns the jobs and every point's stored status."""
+    interrupted ones resumed, pending ones started; failed and damaged ones only with
+    ``retry_failed``: from their checkpoint when the process was killed, else from
+    scratch. A point a live process holds (``running``) is left alone. Returns the jobs
+    and every point's stored status; ``notes`` gets what was found where it matters."""
     jobs, status = [], {}
     for point in sweep.points:
         path = point_dir(out, point)
-        status[point.key] = stored_status(path)
-        state = status[point.key]
-        if state in FINISHED_OK or (state == "failed" and not retry_failed):
+        found = stored(path)
+        status[point.key] = found.status
+        if notes is not None and found.status in ("running", "damaged"):
+            notes[point.key] = found.note
+        if found.status in FINISHED_OK or found.status == "running":
             continue
-        if state == "failed":
-            for name in ("analysis.json", "profiles.csv"):
-                (path / name).unlink(missing_ok=True)
-        jobs.append(Job(point, path, resume=state == "interrupted"))
+        if found.status in ("failed", "damaged") and not retry_failed:
+            continue
+        resume = found.status == "interrupted" or _killed_with_checkpoint(path)
+        jobs.append(Job(point, path, resume=resume, retry_failed=retry_failed))
     return jobs, status
+
+
+def point_command(run_dir: Path, retry_failed: bool, ranks: int = 1) -> list[str] | None:
+    """The run command for a point, decided from what its directory holds now (in the
+    task, so that a task rescheduled after its worker died resumes what the first attempt
+    checkpointed): None when there is nothing to run."""
+    found = rundir.inspect(run_dir, check_lock=False, verify=False)
+    if found.status in FINISHED_OK or found.status == "running":
+        return None
+    if found.status in ("failed", "damaged"):
+        if not retry_failed:
+            return None
+        if _killed_with_checkpoint(run_dir):
+            return _command(run_dir, resume=True, force=False, ranks=ranks)
+        return _command(run_dir, resume=False, force=True, ranks=ranks)
+    return _command(run_dir, resume=found.status == "interrupted", force=False, ranks=ranks)
+
+
+def _retry_from_checkpoint(run_dir: Path) -> None:
+    """A killed point retried from its checkpoint: its failure summary is kept as
+    summary.failed.json (``run --resume`` refuses a directory whose summary is final)."""
+    with rundir.locked(run_dir, create=False):
+        if _killed_with_checkpoint(run_dir):
+            os.replace(run_dir / rundir.SUMMARY, run_dir / "summary.failed.json")
 
 
 # ---------------------------------------------------------------------------- a point's task
@@ -370,13 +483,55 @@ _STOPPING: set[str] = set()
 _LOCK = threading.Lock()
 
 
-def run_point_process(command: list[str], run_dir: str, key: str, sweep_id: str) -> dict:
-    """The Dask task: run one point in its own process and return its status.
+def run_point_task(
+    run_dir: str, key: str, sweep_id: str, retry_failed: bool, ranks: int = 1
+) -> dict:
+    """The Dask task of a point: wait for its directory to be free (a previous attempt
+    whose worker died checkpoints on the SIGTERM it got), decide what to run from what
+    the directory holds, and run it (:func:`run_point_process`). A point still locked
+    after LOCK_WAIT_S is left alone (``running``)."""
+    path = Path(run_dir)
+    deadline = time.monotonic() + LOCK_WAIT_S
+    while rundir.is_locked(path):
+        with _LOCK:
+            if sweep_id in _STOPPING:
+                return {"key": key, "status": "not_started", "message": "the sweep was stopped"}
+        if time.monotonic() > deadline:
+            found = rundir.inspect(path, verify=False)
+            return {"key": key, "status": found.status, "message": found.note}
+        time.sleep(min(POLL_S, LOCK_WAIT_S))
+    command = point_command(path, retry_failed, ranks)
+    if command is None:
+        found = rundir.inspect(path, verify=False)
+        return {"key": key, "status": found.status, "message": found.note}
+    if "--resume" in command and (path / rundir.SUMMARY).exists():
+        try:
+            _retry_from_checkpoint(path)
+        except RunInProgress as exc:
+            return {"key": key, "status": "running", "message": str(exc)}
+    return run_point_process(command, run_dir, key, sweep_id)
 
-    A finished point is analysed here too (analysis.json, profiles.csv). The process's
-    output is appended to RUN_DIR/sweep-run.log. A process that dies without writing
-    summary.json (a segfault, a kill) is recorded as ``failed`` there, unless it died of
-    SIGINT/SIGTERM before the engine started (``interrupted``).
+
+def _identity(path: Path) -> tuple[int, int, int] | None:
+    """Which file is at ``path`` (inode, mtime, size): a rewritten summary is a new one."""
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return (st.st_ino, st.st_mtime_ns, st.st_size)
+
+
+def run_point_process(command: list[str], run_dir: str, key: str, sweep_id: str) -> dict:
+    """Run one point's command in its own process and return its status.
+
+    The process is in its own process group and dies with the thread that started it
+    (SIGTERM, :func:`children.die_with_parent`): a worker killed hard takes its point
+    down with it, checkpointed. A finished point is analysed here too (analysis.json,
+    profiles.csv). The process's output is appended to RUN_DIR/sweep-run.log. Nothing
+    in the directory is removed: a process that ends without writing a new summary.json
+    gets one written here (``interrupted`` when it was killed from outside and can go on,
+    else ``failed``), unless a live process holds the directory (``running``: refused,
+    left alone).
     """
     path = Path(run_dir)
     started = time.monotonic()
@@ -385,14 +540,15 @@ def run_point_process(command: list[str], run_dir: str, key: str, sweep_id: str)
         if sweep_id in _STOPPING:
             return {"key": key, "status": "not_started", "message": "the sweep was stopped"}
         _ACTIVE.add(key)
-        (path / rundir.SUMMARY).unlink(missing_ok=True)  # this attempt's summary, or none
+        before = _identity(path / rundir.SUMMARY)
         log = open(path / CHILD_LOG, "a")  # noqa: SIM115 - closed below, after the process
         log.write(f"# {time.strftime('%Y-%m-%d %H:%M:%S')} {shlex.join(command)}\n")
         log.flush()
         try:
             proc = subprocess.Popen(
-                command, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env
-            )
+                command, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                env=env, process_group=0, preexec_fn=die_with_parent(signal.SIGTERM),
+            )  # fmt: skip
         except OSError:
             log.close()
             _ACTIVE.discard(key)
@@ -403,11 +559,17 @@ def run_point_process(command: list[str], run_dir: str, key: str, sweep_id: str)
         log.close()
         with _LOCK:
             _CHILDREN.pop(key, None)
-        summary = rundir.read_json(path / rundir.SUMMARY)
-        if summary is None:
+        fresh = _identity(path / rundir.SUMMARY) != before
+        summary = rundir.read_json(path / rundir.SUMMARY) if fresh else None
+        if summary is None and rundir.is_locked(path):
+            summary = {"status": "running", "message": str(RunInProgress(
+                str(path), rundir.lock_holder(path))) + ": left alone"}  # fmt: skip
+        elif summary is None:
             summary = _crash_summary(path, code)
-        if summary["status"] == "interrupted":
-            with _LOCK:  # stopped from outside (Ctrl-C on the terminal): start no more points
+        if summary["status"] == "interrupted" and -code != signal.SIGKILL:
+            # stopped from outside (SIGINT or SIGTERM sent to it): start no more points;
+            # one killed outright (the OOM killer) costs that point only
+            with _LOCK:
                 _STOPPING.add(sweep_id)
         elif summary["status"] in FINISHED_OK:
             try:  # analyse where it ran, in parallel; gather_results reuses analysis.json
@@ -430,15 +592,22 @@ def run_point_process(command: list[str], run_dir: str, key: str, sweep_id: str)
 
 
 def _crash_summary(path: Path, code: int) -> dict[str, Any]:
-    """summary.json for a run process that ended without writing one."""
+    """summary.json for a run process that ended without writing one: ``interrupted``
+    when it was killed from outside (SIGKILL, SIGTERM, SIGINT, SIGHUP) and can go on
+    (from its newest checkpoint, or from step 0 with nothing to lose), else ``failed``."""
+    found = rundir.inspect(path, check_lock=False, verify=False)
     if code < 0:
         try:
             name = signal.Signals(-code).name
         except ValueError:
             name = f"signal {-code}"
-        if -code in (signal.SIGINT, signal.SIGTERM):
-            return {"status": "interrupted", "message": f"the run process got {name} early"}
         message = f"the run process was killed by {name}"
+        if -code in KILLS and found.status in ("interrupted", "pending"):
+            where = f"{found.resume.path.name}" if found.resume else "step 0 (no checkpoint yet)"
+            summary = {"status": "interrupted", "message": f"{message}; it resumes from {where}",
+                       "lammps_message": "", "returncode": code}  # fmt: skip
+            rundir.atomic_write_json(path / rundir.SUMMARY, summary)
+            return summary
     elif code == 130:
         return {"status": "interrupted", "message": "interrupted before the run started"}
     else:
@@ -469,7 +638,10 @@ def stop_children(sweep_id: str) -> int:
         procs = list(_CHILDREN.values())
     for proc in procs:
         if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
+            try:  # the point's whole process group (its own, see run_point_process)
+                os.killpg(proc.pid, signal.SIGTERM)
+            except OSError:
+                proc.send_signal(signal.SIGTERM)
     return len(procs)
 
 
@@ -493,10 +665,11 @@ class SweepReport:
 
     @property
     def exit_code(self) -> int:
-        """0 every point finished (done/arrested/not_steady); 1 any failed; 130 stopped."""
+        """0 every point finished (done/arrested/not_steady); 1 any failed or damaged;
+        130 stopped, or a point left to another process (resumable)."""
         if self.interrupted:
             return 130
-        if any(s == "failed" for s in self.status.values()):
+        if any(s in ("failed", "damaged") for s in self.status.values()):
             return 1
         if all(s in FINISHED_OK for s in self.status.values()):
             return 0
@@ -521,6 +694,23 @@ class _Interrupt:
             signal.signal(signal.SIGTERM, self.previous)
 
 
+def check_scheduler_address(address: str) -> None:
+    """A Dask scheduler address: SCHEME://HOST:PORT with a network scheme (tcp, tls, ...)."""
+    from distributed.comm import parse_address, parse_host_port
+    from distributed.comm.registry import backends
+
+    rule = "is not a Dask scheduler address: give tcp://HOST:PORT (e.g. tcp://node001:8786)"
+    try:
+        scheme, location = parse_address(address)
+        host, port = parse_host_port(location)
+    except (ValueError, TypeError):
+        raise ConfigError("--scheduler", address, rule) from None
+    if scheme not in backends or scheme == "inproc" or not host or any(c.isspace() for c in host):
+        raise ConfigError("--scheduler", address, rule)
+    if not 0 < int(port) < 65536:
+        raise ConfigError("--scheduler", address, "its port must lie in [1, 65535]")
+
+
 def _start_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
     """A Dask client: to ``scheduler`` when given, else to a LocalCluster of ``workers``
     single-threaded worker processes (whose SIGINT is ignored: Ctrl-C is handled here)."""
@@ -532,9 +722,10 @@ def _start_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
             "sweeps need dask.distributed: pip install 'dask[distributed]'"
         ) from None
     if scheduler:
+        check_scheduler_address(scheduler)
         try:
             return Client(scheduler, timeout="30s"), None
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise ConfigError("--scheduler", scheduler, f"cannot reach it ({exc})") from None
     main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
@@ -592,22 +783,26 @@ def execute_jobs(
     workers: int,
     scheduler: str | None = None,
     quiet: bool = False,
+    notes: dict[str, str] | None = None,
+    ranks: int = 1,
 ) -> tuple[dict[str, str], dict[str, str], bool]:
     """Run the jobs as Dask tasks; keep index.json current. Returns (status, messages,
     interrupted?). Ctrl-C (or SIGTERM) asks every running point to checkpoint and stop,
     waits for them, and closes the cluster; every point stays resumable."""
-    status, notes = dict(status), {}
+    status, notes = dict(status), dict(notes or {})
     sweep_id = uuid.uuid4().hex
     client, cluster = _start_client(min(workers, len(jobs)), scheduler)
     progress = _Progress(len(jobs), quiet)
     futures: dict[Any, Job] = {}
+    lost: set[str] = set()  # points whose task died with its workers: the directory says
     interrupted = False
     try:
         for job in jobs:
             status[job.point.key] = "queued"
             future = client.submit(
-                run_point_process, job.command(), str(job.run_dir), job.point.key, sweep_id,
-                key=f"lammps-heap-{job.point.key}-{sweep_id[:8]}", pure=False, retries=0,
+                run_point_task, str(job.run_dir), job.point.key, sweep_id, job.retry_failed,
+                ranks, key=f"lammps-heap-{job.point.key}-{sweep_id[:8]}", pure=False,
+                retries=0,
             )  # fmt: skip
             futures[future] = job
         write_index(sweep, out, status, notes)
@@ -621,6 +816,8 @@ def execute_jobs(
                 pending.discard(future)
                 job = futures[future]
                 result = _result(future, job)
+                if result.get("task_failed"):
+                    lost.add(job.point.key)
                 status[job.point.key] = result["status"]
                 notes[job.point.key] = result.get("lammps_message") or result.get("message", "")
                 failed = sum(status[j.point.key] == "failed" for j in jobs)
@@ -648,9 +845,12 @@ def execute_jobs(
         progress.close()
         _close(client, cluster)
     for job in jobs:  # the run directories are the truth once the tasks are over
-        stored = stored_status(job.run_dir)
-        if status[job.point.key] in ("queued", "running", "not_started") or interrupted:
-            status[job.point.key] = stored
+        key = job.point.key
+        if status[key] in ("queued", "running", "not_started") or interrupted or key in lost:
+            found = stored(job.run_dir)
+            status[key] = found.status
+            if found.note and found.status in ("running", "damaged"):
+                notes[key] = found.note
     write_index(sweep, out, status, notes)
     return status, notes, interrupted
 
@@ -659,7 +859,8 @@ def _result(future: Any, job: Job) -> dict[str, Any]:
     try:
         return future.result()
     except Exception as exc:  # the task itself failed (a worker died): the point did not
-        return {"key": job.point.key, "status": "failed", "message": f"task failed: {exc}"}
+        return {"key": job.point.key, "status": "failed", "message": f"task failed: {exc}",
+                "task_failed": True}  # fmt: skip
 
 
 def _running(client: Any, futures: dict[Any, Job], pending: set) -> set[str]:
@@ -705,17 +906,27 @@ def run_sweep(
     quiet: bool = False,
     results: bool = True,
     figures: bool = True,
+    ranks: int = 1,
 ) -> SweepReport:
-    """Run every point of ``sweep`` not finished yet into ``out``; then analyse every
-    finished point, gather the results and draw the figures."""
+    """Run every point of ``sweep`` not finished yet into ``out`` (each on ``ranks`` MPI
+    ranks); then analyse every finished point, gather the results and draw the figures."""
     out = Path(out).resolve()  # the run processes get absolute run directories
     workers = (os.cpu_count() or 1) if workers is None else workers
     if workers < 1:
         raise ConfigError("--workers", workers, "must be >= 1")
-    out.mkdir(parents=True, exist_ok=True)
+    if ranks < 1:
+        raise ConfigError("--ranks", ranks, "must be >= 1")
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
+    if out.exists() and not out.is_dir():
+        raise ConfigError("--out", str(out), "exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError("--out", str(out), f"cannot be made: {exc.strerror}") from None
     prepare_store(sweep, out)
-    jobs, status = plan_jobs(sweep, out, retry_failed)
     notes: dict[str, str] = {}
+    jobs, status = plan_jobs(sweep, out, retry_failed, notes)
     write_index(sweep, out, status, notes)
     interrupted = False
     if jobs:
@@ -725,8 +936,9 @@ def run_sweep(
                   f"to run, {skipped} finished already; into {out}", file=sys.stderr)  # fmt: skip
         with _Interrupt():
             status, notes, interrupted = execute_jobs(
-                sweep, out, jobs, status, workers=workers, scheduler=scheduler, quiet=quiet
-            )
+                sweep, out, jobs, status, workers=workers, scheduler=scheduler, quiet=quiet,
+                notes=notes, ranks=ranks,
+            )  # fmt: skip
     messages: list[str] = []
     if not interrupted and results:
         gather_results(sweep, out, quiet=quiet)
@@ -832,6 +1044,8 @@ def results_table(sweep: Sweep, out: Path, quiet: bool = True):
         elif status == "failed":
             summary = rundir.read_json(path / rundir.SUMMARY) or {}
             reason = f"run failed: {summary.get('lammps_message') or summary.get('message', '')}"
+        elif status in ("damaged", "running"):
+            reason = f"{status}: {stored(path).note}"
         else:
             reason = f"not finished (status {status})"
         for q in QUANTITIES:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -205,9 +206,10 @@ def test_broken_deck_fails_cleanly_in_process(tmp_path):
     config = load_config(TINY)
     engine.prepare_run_dir(config, tmp_path, force=False)
     deck = (tmp_path / "deck.lmp").read_text()
-    (tmp_path / "deck.lmp").write_text(
-        deck.replace("pair_style      granular", "pair_style      no_such_style")
-    )
+    # whatever the kernel (pair_style granular, or hybrid gran/hooke/history)
+    broken = re.sub(r"^pair_style\s+\S+", "pair_style no_such_style", deck, count=1, flags=re.M)
+    assert broken != deck
+    (tmp_path / "deck.lmp").write_text(broken)
     summary = engine.HeapRun(config, tmp_path).execute()
     assert summary["status"] == "failed"
     assert "no_such_style" in summary["lammps_message"]

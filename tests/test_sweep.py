@@ -101,11 +101,13 @@ def test_points_list_times_axes_and_nested_or_quoted_keys():
     ]  # fmt: skip
     assert sweep.points[2].config.geometry.gap == 1.5
     assert sweep.points[0].config.geometry.gap == pytest.approx(1.32)
-    # --set changes the base of every point; an axis still wins over it
-    changed = sw.sweep_from_dict(data, ["material.k_n=2e6", "protocol.theta=20"])
+    # --set changes the base of every point; on a setting the sweep varies it is refused
+    changed = sw.sweep_from_dict(data, ["material.k_n=2e6"])
     assert {p.config.material.k_n for p in changed.points} == {2e6}
     assert [p.config.protocol.theta for p in changed.points] == [30.0, 40.0, 30.0, 40.0]
     assert changed.points[0].key != sweep.points[0].key
+    with pytest.raises(ConfigError, match=r"protocol\.theta varies in the sweep"):
+        sw.sweep_from_dict(data, ["protocol.theta=20"])
     # a point keeps its hash whatever else the sweep holds
     alone = sw.sweep_from_dict(_tiny(**{"protocol.theta": [30]}))
     same = sw.sweep_from_dict(_tiny(**{"protocol.theta": [30, 34]}))
