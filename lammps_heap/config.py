@@ -339,12 +339,16 @@ class Steady:
         detected start.
     arrested_speed: a stationary flow whose rms grain speed is below this, in sqrt(gd), has
         stopped: status ``arrested``.
+    arrested_drift: a pile whose mean drift along the flow, U = <flow rate> L / M_mobile
+        over the last samples, is below this, in sqrt(gd), has stopped too: grains that
+        rock in place keep an rms speed but carry no flow.
     """
 
     mode: str = "detect"
     max_transient_steps: int = 6_000_000
     min_effective_samples: float = 10.0
     arrested_speed: float = 1e-3
+    arrested_drift: float = 1e-3
 
     def __post_init__(self) -> None:
         _require(
@@ -368,6 +372,9 @@ class Steady:
         )
         _require(
             self.arrested_speed >= 0, "steady.arrested_speed", self.arrested_speed, "must be >= 0"
+        )
+        _require(
+            self.arrested_drift >= 0, "steady.arrested_drift", self.arrested_drift, "must be >= 0"
         )
 
 

@@ -395,6 +395,8 @@ class HeapRun:
             min_start_step=tilt + pr.transient_steps,
             min_effective_samples=st.min_effective_samples,
             arrested_speed=st.arrested_speed,
+            arrested_drift=st.arrested_drift,
+            length=self.config.geometry.length,
         )
         self.progress.steady = verdict.to_dict()
         if verdict.status == "not_yet":

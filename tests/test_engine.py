@@ -231,6 +231,23 @@ def test_detection_on_a_short_real_run_at_low_angle_is_arrested(tmp_path):
     assert (out / "steady.json").exists() and (out / "final.dump").exists()
 
 
+def test_a_real_run_at_low_angle_is_arrested_by_its_drift_alone(tmp_path):
+    # The rms rule switched off (arrested_speed = 0): only the mean drift along the flow
+    # can call the pile stopped, and it does, well before max_transient_steps.
+    out = tmp_path / "run"
+    result = _run_cli(
+        str(TINY), "--out", str(out), "--set", "protocol.theta=5",
+        "--set", "protocol.transient_steps=100000", "--set", "steady.max_transient_steps=400000",
+        "--set", "steady.min_effective_samples=5", "--set", "steady.arrested_speed=0",
+        "--set", "steady.arrested_drift=1e-3",
+    )  # fmt: skip
+    assert result.returncode == 3, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "arrested"
+    assert "mean drift" in summary["steady"]["reason"]
+    assert summary["steps"]["final"] < 160_000 + 400_000
+
+
 def test_detection_on_a_short_real_run_finds_a_steady_window(tmp_path):
     out = tmp_path / "run"
     result = _run_cli(
