@@ -65,9 +65,13 @@ def point_row(path: Path) -> dict | None:
         "seed": config["protocol"]["seed"],
         "status": summary.get("status", "pending"),
     }
-    for key in ("phi0", "y0", "l_nu", "h", "lambda", "h_velocity", "mu_s", "mu_2", "I0"):
+    for key in ("phi0", "y0", "l_nu", "h", "lambda", "h_velocity", "mu_s", "mu_2", "I0",
+                "lambda_displacement"):  # fmt: skip
         row[key], row[f"{key}_err"] = _value(doc, key)
     row["lambda_sys"] = doc.get("lambda_systematic") or math.nan
+    row["lambda_displacement_sys"] = doc.get("lambda_displacement_systematic") or math.nan
+    disp_window = doc.get("creep_displacement_window") or [math.nan, math.nan]
+    row["creep_disp_lo"], row["creep_disp_hi"] = disp_window
     window = doc.get("creep_window") or [math.nan, math.nan]
     row["creep_lo"], row["creep_hi"] = window
     drift = [(_value(p, "lambda")[0]) for p in doc.get("drift") or []]
@@ -141,6 +145,7 @@ def relations(table: pd.DataFrame) -> pd.DataFrame:
         for name, x, y, err in (
             ("lambda_vs_h", "h", "lambda", "lambda_err"),
             ("lambda_vs_h_velocity", "h_velocity", "lambda", "lambda_err"),
+            ("lambda_displacement_vs_h", "h", "lambda_displacement", "lambda_displacement_err"),
             ("l_nu_vs_tan_theta", "tan_theta", "l_nu", "l_nu_err"),
         ):
             good = part[np.isfinite(part[x]) & np.isfinite(part[y]) & (part[err] > 0)]
@@ -277,8 +282,9 @@ def main(argv: list[str] | None = None) -> int:
     notes = figures(table, rel, {s.name: s for s in stores}, args.out)
     (args.out / "figures" / "notes.txt").write_text("\n".join(notes) + "\n")
     cols = ["store", "theta", "mu_g", "mu_w", "gap", "count", "status", "phi0", "h", "h_err",
-            "h_velocity", "lambda", "lambda_err", "lambda_sys", "flow_rate",
-            "surface_temperature", "wall_time_h"]  # fmt: skip
+            "h_velocity", "lambda", "lambda_err", "lambda_sys", "lambda_displacement",
+            "lambda_displacement_err", "flow_rate", "surface_temperature",
+            "wall_time_h"]  # fmt: skip
     with pd.option_context("display.width", 200, "display.max_columns", 30):
         print(table[[c for c in cols if c in table]].to_string(index=False, float_format="%.3g"))
         print(rel.to_string(index=False, float_format="%.3g"))
