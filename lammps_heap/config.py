@@ -237,6 +237,9 @@ class Protocol:
         a whole number of blocks, which later give the error bars.
     thermo_every: steps between thermo lines and time-series samples.
     restart_every: steps between restart files (0: only at the end).
+    pretilt_theta, pretilt_steps: preparation from a flowing state: after the bed is glued,
+        tilt to pretilt_theta (degrees) for pretilt_steps, then to theta (0 steps: tilt
+        from rest, the paper's protocol).
     """
 
     timestep: float = 7e-5
@@ -252,6 +255,8 @@ class Protocol:
     block_steps: int = 50_000
     thermo_every: int = 10_000
     restart_every: int = 500_000
+    pretilt_theta: float = 0.0
+    pretilt_steps: int = 0
 
     def __post_init__(self) -> None:
         p = "protocol."
@@ -270,8 +275,22 @@ class Protocol:
         for name in STEP_COUNTS:
             _require(getattr(self, name) > 0, p + name, getattr(self, name), "must be > 0")
         _require(self.restart_every >= 0, p + "restart_every", self.restart_every, "must be >= 0")
-        for name in (*STEP_COUNTS, "restart_every"):
+        for name in (*STEP_COUNTS, "restart_every", "pretilt_steps"):
             _require_steps(p + name, getattr(self, name))
+        _require(self.pretilt_steps >= 0, p + "pretilt_steps", self.pretilt_steps, "must be >= 0")
+        if self.pretilt_steps:
+            _require(
+                0 < self.pretilt_theta < 90,
+                p + "pretilt_theta",
+                self.pretilt_theta,
+                "the pre-tilt must lie in (0, 90) degrees when protocol.pretilt_steps > 0",
+            )
+            _require(
+                self.pretilt_steps % self.block_steps == 0,
+                p + "pretilt_steps",
+                self.pretilt_steps,
+                f"must be a multiple of protocol.block_steps ({self.block_steps})",
+            )
         _require(
             self.block_steps % self.thermo_every == 0,
             p + "block_steps",

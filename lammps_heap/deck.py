@@ -38,7 +38,7 @@ ALLOWED_WORDS = frozenset(
     }
 )
 STAGE_MARK = re.compile(r"^# @stage (\w+)\s*$", re.MULTILINE)
-STAGES = ("build", "settle", "glue", "tilt", "flow", "measure", "finish")
+STAGES = ("build", "settle", "glue", "pretilt", "tilt", "flow", "measure", "finish")
 # The creep monitor watches the lowest third of the pile (shared/notes/physics.md: the
 # creep zone is the slowest part of the flow to settle).
 CREEP_MONITOR_FRACTION = 1.0 / 3.0
@@ -64,6 +64,9 @@ class Layout:
     skin: float
     gravity_x: float
     gravity_y: float
+    pretilt_gravity_x: float
+    pretilt_gravity_y: float
+    pretilt_time: float
     settled_height: float  # expected pile height after settling (disc fraction 0.85)
     creep_monitor_top: float
     profile_top: float
@@ -104,6 +107,9 @@ def layout(config: SimulationConfig) -> Layout:
         skin=NEIGHBOR_SKIN,
         gravity_x=math.sin(theta),
         gravity_y=-math.cos(theta),
+        pretilt_gravity_x=math.sin(math.radians(pr.pretilt_theta)),
+        pretilt_gravity_y=-math.cos(math.radians(pr.pretilt_theta)),
+        pretilt_time=pr.pretilt_steps * pr.timestep,
         settled_height=settled,
         creep_monitor_top=CREEP_MONITOR_FRACTION * settled,
         profile_top=profile_top,

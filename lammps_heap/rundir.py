@@ -27,6 +27,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from lammps_heap.deck import STAGES
 from lammps_heap.errors import RunDirError, RunInProgress
 
 STATUSES = ("running", "done", "arrested", "not_steady", "failed", "interrupted")
@@ -252,7 +253,6 @@ def is_locked(run_dir: str | Path) -> bool:
 
 
 # --------------------------------------------------------------------------- checkpoints
-STAGES = ("build", "settle", "glue", "tilt", "flow", "measure", "finish")
 DAMAGED_SUFFIX = ".damaged"
 _FINAL_STATUS_LINE = re.compile(r"\bstatus (done|arrested|not_steady|failed): ")
 

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from lammps_heap import cli, engine, rundir
@@ -299,3 +300,46 @@ def test_two_ranks_run_the_same_protocol(tmp_path):
         "2 by" in (out / "log.lammps").read_text()
         or "MPI tasks" in (out / "log.lammps").read_text()
     )
+
+
+def test_a_pretilted_run_resumed_inside_its_pretilt_ends_as_a_straight_one(tmp_path):
+    # Preparation from a flowing state: 60 degrees for 60000 steps after the glue, then
+    # theta. Killed while it is in the pretilt stage, resumed, it ends with the steps and
+    # blocks of the same run made in one go (the resume replays the pretilt's gravity).
+    pretilt = ["--set", "protocol.pretilt_theta=60", "--set", "protocol.pretilt_steps=60000",
+               "--set", "protocol.theta=30"]  # fmt: skip
+    straight = tmp_path / "straight"
+    assert _run_cli(str(RESUME), "--out", str(straight), *pretilt).returncode == 0
+    ref = json.loads((straight / "summary.json").read_text())
+    assert ref["steps"]["tilt"] == 160_000 + 60_000
+    assert "stage pretilt: 60000 steps" in (straight / "run.log").read_text()
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lammps_heap", "run", str(RESUME), "--out", str(out), "--quiet",
+         *pretilt], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+    def in_pretilt() -> bool:
+        state = rundir.read_json(out / "state.json")
+        return bool(state) and state["stage"] == "pretilt" and state["step"] >= 180_000
+
+    _wait_for(in_pretilt)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=120)
+    assert rundir.read_json(out / "state.json")["step"] < 220_000
+    result = _run_cli("--resume", str(out))
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["steps"] == ref["steps"]
+    for name, kind in rundir.BLOCK_FILES.items():
+        assert _block_steps(out / name, kind) == _block_steps(straight / name, kind), name
+
+    # And the pretilt's gravity is back after the resume: the pile flows at 60 degrees
+    # between the checkpoint and the tilt as it did in the straight run.
+    def pretilt_flow(run_dir: Path) -> float:
+        rows = [line.split(",") for line in (run_dir / "monitor.csv").read_text().splitlines()]
+        col = rows[0].index("flow_rate")
+        return float(np.mean([float(r[col]) for r in rows[1:] if 200_000 < int(r[0]) <= 220_000]))
+
+    assert pretilt_flow(straight) > 0.1
+    assert pretilt_flow(out) > 0.5 * pretilt_flow(straight)
