@@ -310,6 +310,32 @@ def window_drift(
     return tuple(out)
 
 
+PRECISION_QUANTITIES = ("phi0", "h", "lambda")
+
+
+def precision(
+    run_dir: str | Path, config: SimulationConfig, window: tuple[int, int]
+) -> dict[str, float]:
+    """Relative standard errors of phi0, h and lambda over the blocks in ``window`` of a
+    run still running (inf for a quantity whose fit fails): what the engine's
+    steady.target_rel_error compares against."""
+    run_dir = Path(run_dir)
+    chunks = read_ave_chunk(run_dir / "profiles.dat")
+    dump = run_dir / "grains.dump"
+    snapshots = read_snapshots(dump, *window) if dump.exists() else []
+    try:
+        profiles = build_profiles(chunks, cell_of(config), window, snapshots)
+    except ValueError:
+        return dict.fromkeys(PRECISION_QUANTITIES, math.inf)
+    column = "phi_disc" if snapshots else "phi_disc_centre"
+    phi_fit, _, creep, _ = fit_profiles(profiles.table, column)
+    out = {}
+    for name, fit in (("phi0", phi_fit), ("h", phi_fit), ("lambda", creep)):
+        ok = fit.ok and name in fit.params and fit[name].value > 0
+        out[name] = fit[name].stderr / fit[name].value if ok else math.inf
+    return out
+
+
 def write_analysis(analysis: Analysis, run_dir: str | Path) -> None:
     """analysis.json and profiles.csv (with the momentum-balance columns) in ``run_dir``."""
     run_dir = Path(run_dir)

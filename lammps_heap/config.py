@@ -361,6 +361,11 @@ class Steady:
     arrested_drift: a pile whose mean drift along the flow, U = <flow rate> L / M_mobile
         over the last samples, is below this, in sqrt(gd), has stopped too: grains that
         rock in place keep an rms speed but carry no flow.
+    target_rel_error: stop averaging once the relative standard errors of phi0, h and
+        lambda are all at or below this (0: off, always average protocol.average_steps,
+        which is then the longest window); checked at block boundaries from
+        min_average_steps on, each time the window has grown by a tenth.
+    min_average_steps: the shortest averaging window when target_rel_error is on.
     """
 
     mode: str = "detect"
@@ -368,6 +373,8 @@ class Steady:
     min_effective_samples: float = 10.0
     arrested_speed: float = 1e-3
     arrested_drift: float = 1e-3
+    target_rel_error: float = 0.0
+    min_average_steps: int = 500_000
 
     def __post_init__(self) -> None:
         _require(
@@ -395,6 +402,19 @@ class Steady:
         _require(
             self.arrested_drift >= 0, "steady.arrested_drift", self.arrested_drift, "must be >= 0"
         )
+        _require(
+            0 <= self.target_rel_error < 1,
+            "steady.target_rel_error",
+            self.target_rel_error,
+            "must lie in [0, 1) (0: off)",
+        )
+        _require(
+            self.min_average_steps > 0,
+            "steady.min_average_steps",
+            self.min_average_steps,
+            "must be > 0",
+        )
+        _require_steps("steady.min_average_steps", self.min_average_steps)
 
 
 @dataclass(frozen=True)
@@ -442,6 +462,15 @@ class SimulationConfig:
 
     def __post_init__(self) -> None:
         g, geo, pr, st = self.grains, self.geometry, self.protocol, self.steady
+        if st.target_rel_error:
+            _require(
+                st.min_average_steps % pr.block_steps == 0
+                and st.min_average_steps <= pr.average_steps,
+                "steady.min_average_steps",
+                st.min_average_steps,
+                f"must be a multiple of protocol.block_steps ({pr.block_steps}) and at most "
+                f"protocol.average_steps ({pr.average_steps}), the longest window",
+            )
         _require(
             st.max_transient_steps >= pr.transient_steps
             and st.max_transient_steps % pr.block_steps == 0,

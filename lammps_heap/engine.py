@@ -113,6 +113,7 @@ class HeapRun:
         self.progress = Progress()
         self.timings: dict[str, dict[str, float]] = {}
         self._last_check: int | None = None  # step of the last steady-state check
+        self._last_precision_check: int | None = None  # step of the last precision check
 
     # ----------------------------------------------------------------- LAMMPS plumbing
     def _open_lammps(self, append_log: bool) -> None:
@@ -153,11 +154,14 @@ class HeapRun:
         g, geo = self.config.grains, self.config.geometry
         return bed_coverage(x.reshape(n, 3)[bed, 0], radius[bed], geo.length, g.d_min)
 
+    def _any_rank(self, flag: bool) -> bool:
+        """A vote: True on every rank when ``flag`` is True on any rank."""
+        self._command(self.templates.vote(1 if flag else 0))
+        return self._extract_scalar("lammps_heap_vote") > 0.5
+
     def _all_ranks_stop(self) -> bool:
         """The stop vote: True on every rank when any rank was asked to stop."""
-        self._command(self.templates.vote(1 if self.stop.requested else 0))
-        vote = self._extract_scalar("lammps_heap_vote")
-        return vote > 0.5
+        return self._any_rank(self.stop.requested)
 
     # ----------------------------------------------------------------- files (rank 0)
     def _write(self, name: str, text: str) -> None:
@@ -371,9 +375,41 @@ class HeapRun:
                 break
             if pr.restart_every and step % pr.restart_every == 0:
                 self._checkpoint()
+            if name == "measure" and step < target and self._precise_enough(step):
+                break
         for reporter in self.reporters:
             reporter.stage_finished(name, self.progress.step)
         return None
+
+    def _precise_enough(self, step: int) -> bool:
+        """In the measure stage, with steady.target_rel_error on: have phi0, h and lambda
+        reached it? Decided on rank 0 (which writes the files), voted to every rank;
+        looked at from min_average_steps on, each time the window has grown by a tenth."""
+        st = self.config.steady
+        start = self.progress.window_start or 0
+        length = step - start
+        if not st.target_rel_error or length < st.min_average_steps:
+            return False
+        last = self._last_precision_check
+        if last is not None and step - last < 0.1 * length:
+            return False
+        self._last_precision_check = step
+        reached = False
+        if self.rank == 0:
+            from lammps_heap.analysis import precision
+
+            errors = precision(self.run_dir, self.config, (start, step))
+            reached = all(e <= st.target_rel_error for e in errors.values())
+            shown = ", ".join(f"{k} {v:.3g}" for k, v in errors.items())
+            verdict = "reached" if reached else "not yet"
+            self._log(
+                f"precision at step {step} (window {length} steps): relative errors {shown}; "
+                f"target {st.target_rel_error:g} {verdict}"
+            )
+        if self._any_rank(reached):
+            self.progress.window_end = step
+            return True
+        return False
 
     def _flow_decided(self, step: int, target: int) -> bool:
         """In the flow stage: is the flow steady (or arrested)? Sets the window start."""
@@ -424,7 +460,8 @@ class HeapRun:
         run_wall = sum(t["wall_time_s"] for t in self.timings.values())
         window = None
         if self.progress.window_start is not None and status == "done":
-            window = [self.progress.window_start, self.progress.window_start + pr.average_steps]
+            end = self.progress.window_end or self.progress.window_start + pr.average_steps
+            window = [self.progress.window_start, end]
         outputs = {
             key: name
             for key, name in {
@@ -465,6 +502,7 @@ class HeapRun:
                 "final": self.progress.step,
                 "tilt": self.progress.tilt_step,
                 "averaging_window": window,
+                "stopped_at_target_precision": self.progress.window_end is not None,
                 "block_steps": pr.block_steps,
                 "timestep": pr.timestep,
             },

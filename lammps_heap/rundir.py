@@ -267,6 +267,7 @@ class Progress:
     step: int = 0
     tilt_step: int | None = None
     window_start: int | None = None
+    window_end: int | None = None  # set when the averaging stopped at its target precision
     steady: dict[str, Any] | None = None
     outcome: str | None = None  # arrested / not_steady, decided in the flow stage
     bed: dict[str, Any] | None = None
@@ -280,6 +281,7 @@ class Progress:
         types = {
             "stage": str, "stage_done": bool, "stage_start": int, "step": int,
             "tilt_step": (int, type(None)), "window_start": (int, type(None)),
+            "window_end": (int, type(None)),
             "steady": (dict, type(None)), "outcome": (str, type(None)),
             "bed": (dict, type(None)),
         }  # fmt: skip

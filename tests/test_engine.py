@@ -343,3 +343,37 @@ def test_a_pretilted_run_resumed_inside_its_pretilt_ends_as_a_straight_one(tmp_p
 
     assert pretilt_flow(straight) > 0.1
     assert pretilt_flow(out) > 0.5 * pretilt_flow(straight)
+
+
+def test_averaging_stops_once_phi0_h_and_lambda_reach_the_target_precision(
+    tmp_path, monkeypatch
+):
+    # The tiny pile has no creep zone, so its lambda never has an error bar: with the real
+    # precision the target is never reached and the window is the full average_steps.
+    # With a precision that meets the target, the run stops at the first look
+    # (min_average_steps), and the analysis uses the window it ended with.
+    from lammps_heap import analysis
+
+    settings = ["steady.mode=fixed", "protocol.average_steps=60000",
+                "steady.min_average_steps=20000"]  # fmt: skip
+    strict = load_config(RESUME, [*settings, "steady.target_rel_error=0.05"])
+    summary = engine.run_point(strict, tmp_path / "strict", quiet=True)
+    assert summary["steps"]["averaging_window"] == [200_000, 260_000]
+    assert not summary["steps"]["stopped_at_target_precision"]
+    log = (tmp_path / "strict" / "run.log").read_text()
+    assert "precision at step 220000" in log and "lambda inf; target 0.05 not yet" in log
+
+    seen = []
+
+    def met(run_dir, config, window):
+        seen.append(window)
+        return dict.fromkeys(analysis.PRECISION_QUANTITIES, 0.01)
+
+    monkeypatch.setattr(analysis, "precision", met)
+    summary = engine.run_point(strict, tmp_path / "loose", quiet=True)
+    assert seen == [(200_000, 220_000)]
+    assert summary["steps"]["averaging_window"] == [200_000, 220_000]
+    assert summary["steps"]["stopped_at_target_precision"]
+    assert summary["steps"]["final"] == 220_000
+    monkeypatch.undo()
+    assert analysis.analyze_run_dir(tmp_path / "loose").window == (200_000, 220_000)
