@@ -345,9 +345,7 @@ def test_a_pretilted_run_resumed_inside_its_pretilt_ends_as_a_straight_one(tmp_p
     assert pretilt_flow(out) > 0.5 * pretilt_flow(straight)
 
 
-def test_averaging_stops_once_phi0_h_and_lambda_reach_the_target_precision(
-    tmp_path, monkeypatch
-):
+def test_averaging_stops_once_phi0_h_and_lambda_reach_the_target_precision(tmp_path, monkeypatch):
     # The tiny pile has no creep zone, so its lambda never has an error bar: with the real
     # precision the target is never reached and the window is the full average_steps.
     # With a precision that meets the target, the run stops at the first look
