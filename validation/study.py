@@ -265,6 +265,50 @@ def figures(table: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out
     return notes
 
 
+def _fmt(value: float, err: float | None = None, digits: int = 3) -> str:
+    if value is None or not np.isfinite(value):
+        return "-"
+    if err is None or not np.isfinite(err):
+        return f"{value:.{digits}g}"
+    return f"{value:.{digits}g} +- {err:.2g}"
+
+
+def markdown_tables(table: pd.DataFrame, rel: pd.DataFrame) -> str:
+    """The points and relations as Markdown tables (for validation/REPORT.md)."""
+    lines = ["| store | theta | mu_g | mu_w | gap | grains | status | phi0 | h (tanh) | h_v | "
+             "lambda (vx) +- stat (window) | lambda (displacements) | flow rate | T surface | "
+             "lambda drift (3 parts) | core-h |",
+             "|" + " --- |" * 16]  # fmt: skip
+    for _, r in table.iterrows():
+        lam = _fmt(r["lambda"], r["lambda_err"])
+        if np.isfinite(r["lambda_sys"]):
+            lam += f" ({r['lambda_sys']:.2g})"
+        lines.append(
+            f"| {r['store']} | {r['theta']:g} | {r['mu_g']:g} | {r['mu_w']:g} | {r['gap']:.3g} | "
+            f"{r['count']} | {r['status']} | {_fmt(r['phi0'], r['phi0_err'])} | "
+            f"{_fmt(r['h'], r['h_err'])} | {_fmt(r['h_velocity'])} | {lam} | "
+            f"{_fmt(r['lambda_displacement'], r['lambda_displacement_err'])} | "
+            f"{_fmt(r['flow_rate'], r['flow_rate_err'])} | {_fmt(r['surface_temperature'])} | "
+            f"{r['lambda_drift'] or '-'} | {_fmt(r['wall_time_h'], digits=2)} |"
+        )
+    lines += ["", "| relation | mu_g | mu_w | gap | points | slope | intercept | chi2/dof | "
+              "x range |", "|" + " --- |" * 9]  # fmt: skip
+    for _, r in rel.iterrows():
+        if np.isfinite(r.get("slope", np.nan)):
+            lines.append(
+                f"| {r['relation']} | {r['mu_g']:g} | {r['mu_w']:g} | {r['gap']:.3g} | "
+                f"{r['n_points']} | {_fmt(r['slope'], r['slope_err'])} | "
+                f"{_fmt(r['intercept'], r['intercept_err'])} | {_fmt(r['chi2_reduced'])} | "
+                f"{r['x_min']:.3g}-{r['x_max']:.3g} |"
+            )
+        else:
+            lines.append(
+                f"| {r['relation']} | {r['mu_g']:g} | {r['mu_w']:g} | {r['gap']:.3g} | "
+                f"{r['n_points']} | - | - | - | {r.get('reason', '')} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("stores", nargs="*", type=Path)
@@ -280,6 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     table.to_csv(args.out / "points.csv", index=False, float_format="%.6g")
     rel.to_csv(args.out / "relations.csv", index=False, float_format="%.6g")
     notes = figures(table, rel, {s.name: s for s in stores}, args.out)
+    (args.out / "points.md").write_text(markdown_tables(table, rel))
     (args.out / "figures" / "notes.txt").write_text("\n".join(notes) + "\n")
     cols = ["store", "theta", "mu_g", "mu_w", "gap", "count", "status", "phi0", "h", "h_err",
             "h_velocity", "lambda", "lambda_err", "lambda_sys", "lambda_displacement",
