@@ -89,7 +89,27 @@ def point_row(path: Path) -> dict | None:
     row["steps_per_s"] = timings.get("steps_per_s", math.nan)
     row["flow_rate"], row["flow_rate_err"] = _flow_rate(path / "monitor.csv", averaging)
     row["surface_temperature"] = _surface_temperature(path / "profiles.csv", row["y0"])
+    row["dilation_width"] = _dilation_width(path / "profiles.csv", row["phi0"], doc)
     return row
+
+
+def _dilation_width(path: Path, phi0: float, doc: dict) -> float:
+    """y(phi = 0.1 phi0) - y(phi = 0.9 phi0) at the free surface, in d: how thick the
+    band is where the solid fraction drops (the tanh fit gives 2.2 l_nu for it)."""
+    if not path.exists() or not math.isfinite(phi0):
+        return math.nan
+    t = pd.read_csv(path)
+    column = doc.get("phi_column") or "phi_disc"
+    if column not in t:
+        return math.nan
+    y, phi = t["y"].to_numpy(), t[column].to_numpy()
+    smooth = np.convolve(phi, np.ones(4) / 4, mode="same")  # 2 d: the grain layering
+    dense = np.nonzero(smooth >= 0.9 * phi0)[0]
+    if not len(dense):
+        return math.nan
+    top = dense.max()
+    above = np.nonzero((smooth < 0.1 * phi0) & (np.arange(len(y)) > top))[0]
+    return float(y[above.min()] - y[top]) if len(above) else math.nan
 
 
 def _json(path: Path) -> dict:
@@ -328,7 +348,7 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "figures" / "notes.txt").write_text("\n".join(notes) + "\n")
     cols = ["store", "theta", "mu_g", "mu_w", "gap", "count", "status", "phi0", "h", "h_err",
             "h_velocity", "lambda", "lambda_err", "lambda_sys", "lambda_displacement",
-            "lambda_displacement_err", "flow_rate", "surface_temperature",
+            "lambda_displacement_err", "dilation_width", "flow_rate", "surface_temperature",
             "wall_time_h"]  # fmt: skip
     with pd.option_context("display.width", 200, "display.max_columns", 30):
         print(table[[c for c in cols if c in table]].to_string(index=False, float_format="%.3g"))
