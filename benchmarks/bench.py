@@ -2,6 +2,7 @@
 
     python benchmarks/bench.py kernels  [--steps N] [--repeats R]   the heap deck's kernels
     python benchmarks/bench.py wrapper  [--steps N]                 lammps-heap run vs lmp -in
+    python benchmarks/bench.py instructions [--steps N]             the kernels under callgrind
     python benchmarks/bench.py analysis                             reading and fitting a run
     python benchmarks/bench.py sweep                                quick sweep, 1 vs 2 workers
 
@@ -115,12 +116,12 @@ def restart_commands(config) -> list[str]:
     from lammps_heap.engine import REPLAY_COMMANDS, deck_commands
 
     stages = split_stages(render_deck(config))
-    commands = []
-    for name in ("build", "settle", "glue", "tilt", "flow", "measure"):
-        for command in deck_commands(stages[name]):
-            if command.split()[0] in REPLAY_COMMANDS:
-                commands.append(command)
-    return commands
+    return [
+        command
+        for name in ("build", "settle", "glue", "pretilt", "tilt", "flow", "measure")
+        for command in deck_commands(stages[name])
+        if command.split()[0] in REPLAY_COMMANDS
+    ]
 
 
 def time_lammps(setup: list[str], steps: int, log: Path, warmup: int = 1000) -> dict:
@@ -193,9 +194,7 @@ def bench_kernels(steps: int, repeats: int) -> dict:
             "steps_per_s_median": sps,
             "steps_per_s_all": [x["steps_per_s"] for x in results],
             "ratio_to_equal_mass_granular": sps / base,
-            "matom_steps_per_s_median": statistics.median(
-                x["matom_steps_per_s"] for x in results
-            ),
+            "matom_steps_per_s_median": statistics.median(x["matom_steps_per_s"] for x in results),
             "breakdown_s_median": {
                 k: statistics.median(x["breakdown_s"].get(k, 0.0) for x in results)
                 for k in SECTIONS
@@ -208,6 +207,67 @@ def bench_kernels(steps: int, repeats: int) -> dict:
               f"({row['steps_per_s_median']:.0f} steps/s, "
               f"{row['matom_steps_per_s_median']:.2f} Matom-step/s)")  # fmt: skip
     return {"steps": steps, "repeats": repeats, "variants": table}
+
+
+# ------------------------------------------------------------------ instructions
+def run_variant(name: str, steps: int) -> None:
+    """Run one kernel variant (setup, 500 warm-up steps, ``steps``): the target that
+    ``instructions`` runs under callgrind."""
+    from lammps import lammps
+
+    setup = kernel_variants()[name]
+    WORK.mkdir(exist_ok=True)
+    os.chdir(WORK)
+    lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    for command in setup:
+        lmp.command(command)
+    lmp.command("run 500")
+    if steps:
+        lmp.command(f"run {steps}")
+    lmp.close()
+
+
+def _callgrind(name: str, steps: int) -> tuple[int, dict[str, int]]:
+    """Instructions of one variant run under valgrind's callgrind: the total and, per
+    function, the self cost of the heaviest ones."""
+    out = WORK / f"callgrind-{re.sub(r'[^A-Za-z0-9]+', '_', name)}-{steps}.out"
+    subprocess.run(
+        ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable,
+         str(Path(__file__)), "_variant", name, str(steps)],
+        check=True, capture_output=True,
+    )  # fmt: skip
+    text = subprocess.run(["callgrind_annotate", str(out)], check=True, capture_output=True,
+                          text=True).stdout  # fmt: skip
+    total = int(re.search(r"([\d,]+) \(100.0%\)\s+PROGRAM TOTALS", text).group(1).replace(",", ""))
+    functions = {}
+    for m in re.finditer(
+        r"^\s*([\d,]+) \(\s*[\d.]+%\)\s+\S*?:(?:LAMMPS_NS::)?([^\s(]+)", text, re.M
+    ):
+        functions[m.group(2)] = int(m.group(1).replace(",", ""))
+    return total, functions
+
+
+def bench_instructions(steps: int) -> dict:
+    """Instructions per step of each kernel variant, counted by callgrind: repeatable
+    whatever else the machine is doing (the same binary, input and environment give the
+    same count). Each variant runs twice, with ``steps`` and with none, and the difference
+    is the cost of the steps."""
+    table = {}
+    for name in kernel_variants():
+        if name.startswith("chute"):
+            continue
+        total, functions = _callgrind(name, steps)
+        base, base_functions = _callgrind(name, 0)
+        per_step = (total - base) / steps
+        loop = {k: (v - base_functions.get(k, 0)) / steps for k, v in functions.items()}
+        top = dict(sorted(loop.items(), key=lambda kv: -kv[1])[:12])
+        table[name] = {"instructions_per_step": per_step, "top_functions_per_step": top}
+        print(f"{name:30s} {per_step / 1e6:8.2f} M instructions/step", flush=True)
+    base = table["equal_mass/granular"]["instructions_per_step"]
+    for name, row in table.items():
+        row["ratio_to_equal_mass_granular"] = base / row["instructions_per_step"]
+        print(f"  {name:30s} {row['ratio_to_equal_mass_granular']:.2f}x fewer instructions")
+    return {"steps": steps, "variants": table}
 
 
 # ------------------------------------------------------------------ wrapper
@@ -315,8 +375,17 @@ def main(argv: list[str] | None = None) -> int:
     w.add_argument("--steps", type=int, default=200000)
     sub.add_parser("analysis")
     sub.add_parser("sweep")
+    i = sub.add_parser("instructions")
+    i.add_argument("--steps", type=int, default=4000)
+    v = sub.add_parser("_variant")  # internal: the target run under callgrind
+    v.add_argument("name")
+    v.add_argument("steps", type=int)
     args = parser.parse_args(argv)
-    if args.what == "kernels":
+    if args.what == "_variant":
+        run_variant(args.name, args.steps)
+    elif args.what == "instructions":
+        save("instructions", bench_instructions(args.steps))
+    elif args.what == "kernels":
         save("kernels", bench_kernels(args.steps, args.repeats))
     elif args.what == "wrapper":
         save("wrapper", bench_wrapper(args.steps))
