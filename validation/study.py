@@ -240,6 +240,10 @@ def figures(table: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out
         fig, (ax,) = _figure()
         plots.plot_mu_of_i(series, ax=ax, notes=notes)
         ax.set_title(rf"$\mu_g = {mu_g:g}$, $\mu_w = {mu_w:g}$")
+        ax.legend(fontsize="small", frameon=False)
+        from matplotlib.ticker import NullFormatter
+
+        ax.xaxis.set_minor_formatter(NullFormatter())
         _save(fig, out, f"mu_of_i_{_pair(mu_g, mu_w)}")
     # Fig. 4 (a) mu_g = 0.3, series in mu_w; (b) mu_w = 1, series in mu_g; lambda against
     # both thicknesses.
