@@ -49,11 +49,14 @@ from lammps_heap.config import (
     SECTIONS,
     SimulationConfig,
     config_from_dict,
+    load_config,
     parse_override,
     read_toml,
     to_toml,
 )
 from lammps_heap.errors import ConfigError, LammpsHeapError, RunDirError, RunInProgress
+
+logger = logging.getLogger(__name__)
 
 REPLICAS = "replicas"
 SWEEP_TABLES = ("base", "axes", "points")
@@ -282,6 +285,44 @@ def sweep_from_dict(
 # ---------------------------------------------------------------------------- the store
 def point_dir(out: Path, point: SweepPoint) -> Path:
     return Path(out) / POINTS_DIR / point.key
+
+
+def _config_key(config: SimulationConfig) -> str:
+    return json.dumps(config.to_dict(), sort_keys=True)
+
+
+def adopt_older_points(sweep: Sweep, out: Path) -> dict[str, str]:
+    """Give back their points to directories named by an older version's hash.
+
+    A point's directory is named by the hash of its whole resolved configuration, so a
+    setting added to the package (with a default that changes nothing) renames every
+    point. A directory of the store whose config.toml, read by this version (new settings
+    at their defaults), is exactly a point's configuration is that point: it is renamed
+    to the point's hash (unless a live process holds it). A configuration that differs in
+    any value (a changed default included) is not adopted: that point runs anew.
+    Returns {old name: new name}.
+    """
+    points = Path(out) / POINTS_DIR
+    if not points.is_dir():
+        return {}
+    keys = {p.key for p in sweep.points}
+    wanted = {_config_key(p.config): p.key for p in sweep.points if not (points / p.key).exists()}
+    if not wanted:
+        return {}
+    moved = {}
+    for path in sorted(points.iterdir()):
+        if path.name in keys or not (path / rundir.CONFIG).exists():
+            continue
+        try:
+            key = wanted.get(_config_key(load_config(path / rundir.CONFIG)))
+        except LammpsHeapError:
+            continue
+        if key is None or (points / key).exists() or rundir.is_locked(path):
+            continue
+        path.rename(points / key)
+        moved[path.name] = key
+        logger.info("point %s adopted as %s (same configuration, older hash)", path.name, key)
+    return moved
 
 
 def stored(run_dir: Path) -> rundir.Found:
@@ -924,6 +965,10 @@ def run_sweep(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError("--out", str(out), f"cannot be made: {exc.strerror}") from None
+    adopted = adopt_older_points(sweep, out)
+    if adopted and not quiet:
+        print(f"lammps-heap: sweep: {len(adopted)} point directories of an older version "
+              "renamed to their hash (same configuration)", file=sys.stderr)  # fmt: skip
     prepare_store(sweep, out)
     notes: dict[str, str] = {}
     jobs, status = plan_jobs(sweep, out, retry_failed, notes)
@@ -1141,6 +1186,7 @@ def gather_results(sweep: Sweep, out: str | Path, quiet: bool = True) -> dict[st
     """Analyse the finished points and write results.csv / .parquet,
     results_combined.csv and relations.csv into ``out``."""
     out = Path(out)
+    adopt_older_points(sweep, out)
     table = results_table(sweep, out, quiet=quiet)
     combined = combined_table(table, sweep.axes)
     relations = relations_table(combined, sweep.axes)
