@@ -4,12 +4,33 @@ import os
 import shutil
 import subprocess
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 DATA = Path(__file__).parent / "data"
 TINY = DATA / "tiny.toml"
+# A two-point sweep of the tiny heap (80 grains, 10 d), for tests that need a sweep file.
+TINY_SWEEP = """
+[base.grains]
+count = 80
+[base.geometry]
+length = 10.0
+[axes]
+protocol.theta = [30.0, 34.0]
+"""
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float = 120.0, what: str = "") -> None:
+    """Poll ``predicate`` every 50 ms until it is true; AssertionError after ``timeout`` s."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what or 'the condition'}")
 
 
 @pytest.fixture

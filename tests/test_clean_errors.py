@@ -19,17 +19,10 @@ from lammps_heap import sweep as sw
 from lammps_heap.config import load_config
 from lammps_heap.errors import ConfigError
 
-from .conftest import TINY
+from .conftest import TINY, TINY_SWEEP
 
 MAX_GRAINS = 10_000_000  # the documented limit (README, "[grains]")
-SWEEP_TEXT = """
-[base.grains]
-count = 80
-[base.geometry]
-length = 10.0
-[axes]
-protocol.theta = [30.0, 34.0]
-"""
+SWEEP_TEXT = TINY_SWEEP
 
 
 # ------------------------------------------------------------------------- item 5

@@ -9,7 +9,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -18,7 +17,7 @@ from lammps_heap import rundir
 from lammps_heap import sweep as sw
 from lammps_heap.rundir import split_blocks
 
-from .conftest import DATA
+from .conftest import DATA, wait_for
 
 BIN = Path(sys.executable).parent
 RESUME = DATA / "resume.toml"
@@ -32,15 +31,6 @@ SWEEP = (
     )
     + '[axes]\n"protocol.theta" = [34.0, 30.0]\n'
 )
-
-
-def _wait_for(predicate, timeout: float, what: str) -> None:
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if predicate():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def _start(args: list[str], cwd: Path, log: Path) -> subprocess.Popen:
@@ -75,7 +65,7 @@ def cluster(tmp_path):
     )  # fmt: skip
     workers = None
     try:
-        _wait_for(lambda: rundir.read_json(file) is not None, 60, "the scheduler")
+        wait_for(lambda: rundir.read_json(file) is not None, 60, "the scheduler")
         address = rundir.read_json(file)["address"]
         workers = _start(
             [str(BIN / "dask"), "worker", address, "--nworkers", "2", "--nthreads", "1",
@@ -127,7 +117,7 @@ def test_a_sweep_on_a_real_scheduler_survives_a_worker_killed_mid_point(cluster,
             state = rundir.read_json(victim_dir / "state.json") or {}
             return state.get("stage") == "measure" and _run_process(victim_dir) is not None
 
-        _wait_for(measuring, 180, "the point's averaging window")
+        wait_for(measuring, 180, "the point's averaging window")
         worker = _run_process(victim_dir).parent()  # the Dask worker process running it
         family = psutil.Process(workers.pid).children(recursive=True)
         assert worker.pid in [p.pid for p in family]  # one of the workers started here

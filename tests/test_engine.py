@@ -7,7 +7,6 @@ import re
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +17,7 @@ from lammps_heap.config import load_config
 from lammps_heap.outputs import read_ave_time
 from lammps_heap.rundir import split_blocks
 
-from .conftest import DATA, TINY
+from .conftest import DATA, TINY, wait_for
 
 pytestmark = pytest.mark.lammps
 RESUME = DATA / "resume.toml"
@@ -133,15 +132,6 @@ def test_refuses_a_finished_run_without_force(straight, tmp_path):
     assert "Traceback" not in result.stderr
 
 
-def _wait_for(predicate, timeout=120.0):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if predicate():
-            return
-        time.sleep(0.05)
-    raise AssertionError("timed out")
-
-
 def _measuring(run_dir: Path) -> bool:
     state = rundir.read_json(run_dir / "state.json")
     return bool(state) and state["stage"] == "measure" and state["step"] > 200_000
@@ -154,7 +144,7 @@ def test_interrupt_then_resume_gives_a_straight_runs_statistics(straight, tmp_pa
         [sys.executable, "-m", "lammps_heap", "run", str(RESUME), "--out", str(out), "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    _wait_for(lambda: _measuring(out))
+    wait_for(lambda: _measuring(out))
     proc.send_signal(how)
     _, err = proc.communicate(timeout=120)
     if how == signal.SIGINT:
@@ -323,7 +313,7 @@ def test_a_pretilted_run_resumed_inside_its_pretilt_ends_as_a_straight_one(tmp_p
         state = rundir.read_json(out / "state.json")
         return bool(state) and state["stage"] == "pretilt" and state["step"] >= 180_000
 
-    _wait_for(in_pretilt)
+    wait_for(in_pretilt)
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=120)
     assert rundir.read_json(out / "state.json")["step"] < 220_000

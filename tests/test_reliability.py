@@ -10,7 +10,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -19,7 +18,7 @@ from lammps_heap import rundir
 from lammps_heap import sweep as sw
 from lammps_heap.rundir import split_blocks
 
-from .conftest import DATA
+from .conftest import DATA, wait_for
 
 pytestmark = pytest.mark.lammps
 RESUME = DATA / "resume.toml"
@@ -41,15 +40,6 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
 
 def _block_steps(path: Path, kind: str) -> list[int]:
     return [s for s, _ in split_blocks(path.read_text(), kind)[1]]
-
-
-def _wait_for(predicate, timeout: float = 120.0, what: str = "") -> None:
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if predicate():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def _measuring(run_dir: Path) -> bool:
@@ -94,7 +84,7 @@ def killed(tmp_path_factory) -> Path:
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
     try:
-        _wait_for(lambda: _measuring(out), what="the averaging window")
+        wait_for(lambda: _measuring(out), what="the averaging window")
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
@@ -252,13 +242,13 @@ def test_kill_9_of_a_sweep_stops_its_points_and_a_rerun_resumes_them(straight, t
     proc = _start_sweep(sweep_file, out)
     point = out / "points" / sw.load_sweep(sweep_file).points[0].key
     try:
-        _wait_for(lambda: _measuring(point), what="the averaging window")
+        wait_for(lambda: _measuring(point), what="the averaging window")
         assert len(_run_processes(point)) == 1
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.communicate(timeout=60)
     # The point's process goes with its sweep: it checkpoints and stops.
-    _wait_for(lambda: not _run_processes(point) and not rundir.is_locked(point), timeout=60,
+    wait_for(lambda: not _run_processes(point) and not rundir.is_locked(point), timeout=60,
               what="the point's process to stop")  # fmt: skip
     summary = rundir.read_json(point / "summary.json")
     assert summary["status"] == "interrupted", summary
@@ -284,7 +274,7 @@ def test_kill_9_of_a_point_process_resumes_from_its_checkpoint(straight, tmp_pat
         return bool(victim)
 
     try:
-        _wait_for(one_measuring, what="a point's averaging window")
+        wait_for(one_measuring, what="a point's averaging window")
         (killed,) = _run_processes(victim[0])
         killed.send_signal(signal.SIGKILL)
         _, err = proc.communicate(timeout=120)
@@ -358,7 +348,7 @@ def test_a_point_process_dies_with_its_parent(tmp_path):
         except psutil.NoSuchProcess:
             return []
 
-    _wait_for(lambda: bool(child()), what="the point process")
+    wait_for(lambda: bool(child()), what="the point process")
     (grandchild,) = child()
     assert os.getpgid(grandchild.pid) == grandchild.pid  # its own process group
     parent.send_signal(signal.SIGKILL)

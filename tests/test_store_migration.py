@@ -8,14 +8,7 @@ from lammps_heap import rundir
 from lammps_heap import sweep as sw
 from lammps_heap.config import to_toml
 
-SWEEP = """
-[base.grains]
-count = 80
-[base.geometry]
-length = 10.0
-[axes]
-protocol.theta = [30.0, 34.0]
-"""
+from .conftest import TINY_SWEEP as SWEEP
 
 
 def _older_store(tmp_path, edit):
