@@ -251,7 +251,7 @@ def bench_wrapper(steps: int) -> dict:
 def bench_analysis() -> dict:
     """Reading and fitting one run directory; reading its snapshots per frame and grain."""
     from lammps_heap import analysis
-    from lammps_heap.profiles import read_snapshots
+    from lammps_heap.outputs import read_snapshots
 
     run_dir = WORK / "state-equal_mass"
     if not (run_dir / "profiles.dat").exists():

@@ -8,10 +8,9 @@ interrupted (resumable).
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import os
-import signal
-import subprocess
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -54,8 +53,7 @@ def _load(args: argparse.Namespace):
 
 
 def cmd_deck(args: argparse.Namespace) -> int:
-    from lammps_heap.deck import render_deck
-    from lammps_heap.explain import explain
+    from lammps_heap.deck import explain, render_deck
 
     config = _load(args)
     deck = render_deck(config)
@@ -81,12 +79,8 @@ def _write_output(path: Path, text: str) -> None:
         raise ConfigError("-o", str(path), f"cannot be written: {exc.strerror}") from None
 
 
-RUN_EXIT = {"done": 0, "failed": 1, "arrested": 3, "not_steady": 3, "interrupted": 130}
-
-
 def cmd_run(args: argparse.Namespace) -> int:
-    from lammps_heap import engine
-    from lammps_heap.reporters import default_reporters
+    from lammps_heap import api
 
     if args.execute is not None:  # an MPI rank: the parent prepared the run directory
         return _execute_rank(args)
@@ -96,70 +90,35 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError("--out", None, "give the run directory: run CONFIG --out DIR")
     config = _load(args) if args.resume is None else None
     run_dir = args.resume if args.resume is not None else args.out
-    # The lock is held here for the run's lifetime, also while MPI ranks execute.
-    with engine.rundir.locked(run_dir, create=args.resume is None):
-        config, path, resuming = engine.plan_run(
-            config, run_dir, resume=args.resume is not None, force=args.force
-        )
-        if args.ranks > 1:
-            argv = ["run", "--execute", str(path), "--mode", "resume" if resuming else "fresh"]
-            argv += ["--quiet"] if args.quiet else []
-            command, env = engine.mpi_command(args.ranks, argv)
-            code = _run_ranks(command, env)
-            summary = engine.rundir.read_json(path / engine.rundir.SUMMARY)
-            if summary is None:
-                raise RunError(
-                    f"mpiexec exited with status {code} and no summary", run_dir=str(path)
-                )
-        else:
-            reporters = default_reporters(path, args.quiet)
-            summary = engine.HeapRun(config, path, reporters).execute(resume=resuming)
-    _report(summary, str(path))
-    return RUN_EXIT.get(summary["status"], 1)
-
-
-def _run_ranks(command: list[str], env: dict[str, str]) -> int:
-    """Run mpiexec until its ranks end, holding the run directory's lock meanwhile.
-
-    SIGINT and SIGTERM here are passed on to mpiexec, which passes them to every rank
-    (each checkpoints and stops at the next block); mpiexec gets SIGTERM if this
-    process dies (:func:`children.die_with_parent`), so no rank outlives it.
-    """
-    from lammps_heap.children import die_with_parent
-
-    proc = subprocess.Popen(command, env=env, preexec_fn=die_with_parent(signal.SIGTERM))
-
-    def forward(signum: int, frame: object) -> None:
-        if proc.poll() is None:
-            proc.send_signal(signum)
-
-    previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        return proc.wait()
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+    # The lock is held for the run's lifetime, also while MPI ranks execute; the run's
+    # pictures are drawn when it ends (lammps_heap.plots.run).
+    summary = api.run_point(
+        config, run_dir, resume=args.resume is not None, force=args.force,
+        ranks=args.ranks, verbose=False if args.quiet else None, figures=args.figures,
+    )  # fmt: skip
+    _report(summary, str(Path(run_dir)))
+    return summary.exit_status
 
 
 def _execute_rank(args: argparse.Namespace) -> int:
-    from lammps_heap import engine
+    from lammps_heap import engine, rundir
     from lammps_heap.config import load_config
-    from lammps_heap.reporters import default_reporters
+    from lammps_heap.engine.reporters import default_reporters
 
     path = Path(args.execute)
     rank = int(os.environ.get("PMI_RANK", "0"))
-    config = load_config(path / engine.rundir.CONFIG)
-    reporters = default_reporters(path, args.quiet, rank)
+    config = load_config(path / rundir.CONFIG)
+    reporters = default_reporters(path, False if args.quiet else None, rank)
     summary = engine.HeapRun(config, path, reporters).execute(resume=args.mode == "resume")
-    return RUN_EXIT.get(summary["status"], 1)
+    return summary.exit_status
 
 
-def _report(summary: dict, run_dir: str) -> None:
-    status = summary["status"]
-    line = f"lammps-heap: {status}: {summary['message']} ({run_dir}/summary.json)"
+def _report(summary, run_dir: str) -> None:
+    status = summary.status
+    line = f"lammps-heap: {status}: {summary.message} ({run_dir}/summary.json)"
     print(line, file=sys.stderr if status != "done" else sys.stdout)
-    if status == "failed" and summary.get("lammps_message"):
-        print(f"lammps-heap: LAMMPS said: {summary['lammps_message']}", file=sys.stderr)
+    if status == "failed" and summary.lammps_message:
+        print(f"lammps-heap: LAMMPS said: {summary.lammps_message}", file=sys.stderr)
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
@@ -180,7 +139,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         result = an.analyze_run_dir(path, creep_window=window)
         an.write_analysis(result, path)
     elif path.is_file():
-        table = read_profile_table(path)
+        table = an.read_profile_table(path)
         result = an.analyze_table(table, source=str(path), creep_window=window)
     else:
         raise ConfigError("PATH", str(path), "no such run directory or CSV file")
@@ -191,68 +150,6 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
-# Columns of a profile table that must hold finite numbers, and those that are standard
-# errors (> 0: the fits weight by 1/err^2).
-TABLE_NUMBERS = ("y", "phi", "vx", "mu", "inertial_number")
-TABLE_ERRORS = ("vx_err", "phi_err", "mu_err")
-
-
-def read_profile_table(path: Path):
-    """A profile table for ``analyze``, read strictly: UTF-8 CSV, a header and at least
-    one row, every row as long as the header (a ragged row would shift columns), finite
-    numbers in the columns the fits use, standard errors > 0. AnalysisError otherwise."""
-    import csv
-
-    import pandas as pd
-
-    from lammps_heap.analysis import AnalysisError
-
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError:
-        raise AnalysisError(f"{path}: not a text (UTF-8) CSV table") from None
-    except OSError as exc:
-        raise AnalysisError(f"{path}: cannot be read: {exc.strerror}") from None
-    try:
-        rows = [(n, row) for n, row in enumerate(csv.reader(text.splitlines()), 1) if row]
-    except csv.Error as exc:
-        raise AnalysisError(f"{path}: not a CSV table ({exc})") from None
-    if not rows:
-        raise AnalysisError(f"{path}: the table is empty (no header, no rows)")
-    (_, header), body = rows[0], rows[1:]
-    header = [name.strip() for name in header]
-    if not body:
-        raise AnalysisError(f"{path}: the table has a header but no rows")
-    if len(set(header)) != len(header):
-        raise AnalysisError(f"{path}: the header names a column twice: {','.join(header)}")
-    for line, row in body:
-        if len(row) != len(header):
-            raise AnalysisError(
-                f"{path}: line {line} has {len(row)} fields where the header has "
-                f"{len(header)} (a ragged table)"
-            )
-    table = pd.DataFrame([row for _, row in body], columns=header)
-    for name in (*TABLE_NUMBERS, *TABLE_ERRORS):
-        if name not in table:
-            continue
-        values = pd.to_numeric(table[name].str.strip(), errors="coerce")
-        bad = ~pd.Series(values.map(math.isfinite), index=table.index, dtype=bool)
-        if name in TABLE_ERRORS:
-            bad |= values.fillna(0) <= 0
-        if bad.any():
-            i = int(bad.to_numpy().argmax())
-            rule = (
-                "must be > 0 (a standard error)"
-                if name in TABLE_ERRORS
-                else "must be a finite number"
-            )
-            raise AnalysisError(
-                f"{path}: line {body[i][0]}: {name} = {table[name].iloc[i]!r} {rule}"
-            )
-        table[name] = values
-    return table
-
-
 def cmd_sweep(args: argparse.Namespace) -> int:
     from lammps_heap import sweep as sw
 
@@ -260,7 +157,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / Path(args.sweep).stem
     report = sw.run_sweep(
         sweep, out, workers=args.workers, scheduler=args.scheduler,
-        retry_failed=args.retry_failed, quiet=args.quiet, ranks=args.ranks,
+        retry_failed=args.retry_failed, verbose=False if args.quiet else None,
+        ranks=args.ranks,
     )  # fmt: skip
     counts = ", ".join(f"{n} {s}" for s, n in sorted(report.counts.items()))
     print(f"lammps-heap: sweep {out}: {len(report.status)} points: {counts}", file=sys.stderr)
@@ -280,13 +178,20 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_plot(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from lammps_heap import plots
+    from lammps_heap import rundir
     from lammps_heap import sweep as sw
 
     out = Path(args.sweep_dir)
+    if out.is_dir() and not (out / sw.INDEX).exists() and (out / rundir.CONFIG).exists():
+        return _plot_run(out)
+    if not out.exists():
+        raise ConfigError("DIR", str(out), "no such sweep or run directory")
+    if out.is_dir() and not (out / sw.INDEX).exists():
+        raise ConfigError("DIR", str(out), "holds no index.json (not a sweep directory) and "
+                          "no config.toml (not a run directory)")  # fmt: skip
     sw.check_stored_results(out)
     try:
-        written, notes = plots.plot_sweep(out)
+        written, notes = sw.plot_sweep(out)
     except (ValueError, KeyError, TypeError, pd.errors.ParserError) as exc:
         raise RunDirError(str(out), (
             f"cannot draw the figures from its stored tables ({type(exc).__name__}: {exc}); "
@@ -299,10 +204,26 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_crosscheck(args: argparse.Namespace) -> int:
-    from lammps_heap.crosscheck import main_table
+def _plot_run(run_dir: Path) -> int:
+    from lammps_heap.plots import plot_run
 
-    return main_table(_load(args), as_json=args.json)
+    figures = plot_run(run_dir)
+    if not figures.files:
+        raise RunDirError(str(run_dir), "nothing to draw yet: " + "; ".join(figures.notes))
+    for path in figures.files:
+        print(path)
+    for note in figures.notes:
+        print(f"lammps-heap: figure note: {note}", file=sys.stderr)
+    return 0
+
+
+def cmd_crosscheck(args: argparse.Namespace) -> int:
+    from lammps_heap.crosscheck import crosscheck_report
+
+    report = crosscheck_report(_load(args))
+    sys.stdout.write(report.text(as_json=args.json))
+    print(f"lammps-heap: crosscheck: {report.summary()}", file=sys.stderr)
+    return report.exit_status
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -339,6 +260,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--ranks", type=int, default=1, help="MPI ranks (mpiexec from the mpich wheel)"
     )
     run.add_argument("--execute", metavar="DIR", help=argparse.SUPPRESS)
+    # A sweep's point processes draw no pictures (the sweep draws its own figures).
+    run.add_argument("--no-figures", dest="figures", action="store_false", help=argparse.SUPPRESS)
     run.add_argument("--mode", choices=("fresh", "resume"), default="fresh", help=argparse.SUPPRESS)
     run.set_defaults(func=cmd_run)
 
@@ -393,16 +316,24 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set_arg(sweep, "override one setting of the base configuration (repeatable)")
     sweep.set_defaults(func=cmd_sweep)
 
-    plot = sub.add_parser("plot", help="redraw a sweep's figures from its stored results")
-    plot.add_argument("sweep_dir", metavar="SWEEP_DIR")
+    plot = sub.add_parser(
+        "plot",
+        help="redraw a sweep's figures, or draw a run's pictures",
+        description="DIR is a sweep directory (its figures are redrawn from its stored "
+        "results into DIR/figures) or a run directory (its profiles with their fits, its "
+        "monitored time series and a snapshot of the pile are drawn into DIR: "
+        "profiles, time_series and snapshot, PNG and PDF).",
+    )
+    plot.add_argument("sweep_dir", metavar="DIR")
     plot.set_defaults(func=cmd_plot)
 
     crosscheck = sub.add_parser(
         "crosscheck",
         help="the contact law in LAMMPS against an independent implementation and theory",
         description="Run small impact, incline and packing scenes in LAMMPS (decks from the "
-        "same contact template as the heap) and in lammps_heap.reference, and compare both "
-        "with each other and with analytic answers. Prints one table row per check; exit 0 "
+        "same contact template as the heap) and in lammps_heap.crosscheck.reference, and "
+        "compare both with each other and with analytic answers. Prints one table row per "
+        "check; exit 0 "
         "if every row passes, 1 if any fails, 2 bad input.",
     )
     _add_config_args(crosscheck)
@@ -415,13 +346,48 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split("\n"))
+    text = exc.cli_message() if isinstance(exc, LammpsHeapError) else str(exc)
+    return " ".join(text.split("\n"))
+
+
+class _Stderr(logging.StreamHandler):
+    """The package's log on whatever sys.stderr is when a record comes (tests swap it)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.setFormatter(logging.Formatter("lammps-heap: %(message)s"))
+
+    @property  # type: ignore[override]
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:
+        pass
+
+
+def _start_logging(argv: Sequence[str] | None) -> logging.Handler:
+    """Library modules log (lammps_heap.*); the command line shows INFO and above on
+    stderr, WARNING and above with --quiet."""
+    words = sys.argv[1:] if argv is None else list(argv)
+    handler = _Stderr()
+    logger = logging.getLogger("lammps_heap")
+    logger.addHandler(handler)
+    logger.setLevel(logging.WARNING if "--quiet" in words else logging.INFO)
+    return handler
+
+
+def _stop_logging(handler: logging.Handler | None) -> None:
+    if handler is not None:
+        logging.getLogger("lammps_heap").removeHandler(handler)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; every error a user can cause is one line on stderr (exit 2 bad
     input, 1 a run failed), Ctrl-C at any moment is exit 130 (module doc)."""
+    handler = None
     try:
+        handler = _start_logging(argv)
         parser = build_parser()
         try:
             args = parser.parse_args(argv)
@@ -445,6 +411,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("lammps-heap: interrupted", file=sys.stderr)
         return 130
+    finally:
+        _stop_logging(handler)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,45 +1,118 @@
-"""Readers for the raw files a deck writes: per-grain dumps and ave/time series.
+"""LAMMPS's own files, read in one place: per-grain dumps, ave/time series, ave/chunk
+profiles, the step blocks they are made of, and the ERROR lines of a log.
 
-Profiles (fix ave/chunk) are read by the profiles module; these are the plain tables.
+Every file a deck writes is a sequence of blocks, one per output step
+(:func:`split_blocks`); the run directory cuts and joins them by step on resume
+(lammps_heap.rundir.checkpoints), the analysis reads them as tables.
+
+Readers, and why these:
+
+- per-grain dumps (``dump custom``): MDAnalysis's LAMMPS dump reader
+  (``MDAnalysis.coordinates.LAMMPS.DumpReader``, a declared dependency): the ``lammps``
+  wheel has no dump reader (its ``lammps.formats`` reads logs and ave/chunk files), and
+  MDAnalysis walks the format's frames, box bounds and atoms and sorts the atoms by id.
+  Every column is taken through its ``additional_columns`` (float64, the values as
+  written), not from its ``positions`` and ``velocities``: those are float32 (7
+  significant digits, which would blur the displacement of a creeping grain) and the
+  positions are moved to the box's lower corner (z would no longer be 0 between the
+  sidewalls).
+- ave/chunk and ave/time files: the block splitter below, because a resume needs the raw
+  lines of each block to cut a file back to a step, and the tables are read from those same
+  blocks (``lammps.formats.AvgChunkFile`` would be a second parser of the same format).
+- logs: ``lammps.formats.LogFile``, which collects a log's ERROR lines.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-
-def iter_dump(path: str | Path) -> Iterator[tuple[int, pd.DataFrame]]:
-    """Frames of a LAMMPS ``dump custom`` text file: (timestep, table of per-grain columns)."""
-    with open(path) as handle:
-        while True:
-            line = handle.readline()
-            if not line:
-                return
-            if not line.startswith("ITEM: TIMESTEP"):
-                continue
-            step = int(handle.readline())
-            handle.readline()  # ITEM: NUMBER OF ATOMS
-            n = int(handle.readline())
-            header = handle.readline()  # ITEM: BOX BOUNDS
-            for _ in range(3 if "BOX BOUNDS" in header else 0):
-                handle.readline()
-            columns = handle.readline().split()[2:]
-            rows = [handle.readline() for _ in range(n)]
-            data = np.loadtxt(rows, ndmin=2) if n else np.empty((0, len(columns)))
-            frame = pd.DataFrame(data, columns=columns)
-            for name in ("id", "type"):
-                if name in frame:
-                    frame[name] = frame[name].astype(int)
-            yield step, frame
+# Kinds of block files (fix ave/time, fix ave/chunk, dump custom).
+BLOCK_KINDS = ("ave_time", "ave_chunk", "dump")
+_INT_COLUMNS = ("id", "type", "ix", "iy", "iz")
 
 
-def read_dump(path: str | Path) -> list[tuple[int, pd.DataFrame]]:
-    """Every frame of a dump file (see :func:`iter_dump`)."""
-    return list(iter_dump(path))
+# ------------------------------------------------------------------ blocks
+def split_blocks(text: str, kind: str) -> tuple[list[str], list[tuple[int, list[str]]]]:
+    """(header lines, [(step, lines of the block)]) of a LAMMPS output file.
+
+    ``kind``: ``ave_time`` (a line per step), ``ave_chunk`` (a ``step nchunks total`` line
+    then one row per chunk) or ``dump`` (``ITEM: TIMESTEP`` frames). A last block cut
+    short by a crash is dropped.
+    """
+    complete = text if text.endswith("\n") else text[: text.rfind("\n") + 1]
+    lines = complete.splitlines(keepends=True)
+    return _BLOCK_READERS[kind](lines)
+
+
+Blocks = tuple[list[str], list[tuple[int, list[str]]]]
+
+
+def _ave_time_blocks(lines: list[str]) -> Blocks:
+    header = [line for line in lines if line.startswith("#")]
+    blocks = [(int(line.split()[0]), [line]) for line in lines if line.strip() and line[0] != "#"]
+    return header, blocks
+
+
+def _ave_chunk_blocks(lines: list[str]) -> Blocks:
+    header = [line for line in lines[:3] if line.startswith("#")]
+    blocks, i = [], len(header)
+    while i < len(lines):
+        fields = lines[i].split()
+        step, nchunks = int(fields[0]), int(fields[1])
+        block = lines[i : i + 1 + nchunks]
+        if len(block) < 1 + nchunks:
+            break
+        blocks.append((step, block))
+        i += 1 + nchunks
+    return header, blocks
+
+
+def _dump_blocks(lines: list[str]) -> Blocks:
+    starts = [i for i, line in enumerate(lines) if line.startswith("ITEM: TIMESTEP")]
+    blocks = []
+    for k, start in enumerate(starts):
+        end = starts[k + 1] if k + 1 < len(starts) else len(lines)
+        block = lines[start:end]
+        if len(block) < 4:
+            break
+        n_atoms = int(block[3])
+        if len(block) < 9 + n_atoms:  # 9 header lines (3 box bounds) then the atoms
+            break
+        blocks.append((int(block[1]), block))
+    return [], blocks
+
+
+_BLOCK_READERS = {
+    "ave_time": _ave_time_blocks,
+    "ave_chunk": _ave_chunk_blocks,
+    "dump": _dump_blocks,
+}
+
+
+# ------------------------------------------------------------------ tables
+def read_ave_chunk(path: str | Path) -> pd.DataFrame:
+    """A ``fix ave/chunk`` file as a tidy table: one row per (step, chunk), columns named
+    by the file's header (``Chunk Coord1 Ncount density/number vx ...``) plus ``step``."""
+    from lammps_heap.errors import AnalysisError
+
+    header, blocks = split_blocks(Path(path).read_text(), "ave_chunk")
+    if len(header) < 3:
+        raise AnalysisError(f"{path}: not a fix ave/chunk file (no 3-line header)")
+    names = header[2].lstrip("#").split()
+    rows = []
+    for step, block in blocks:
+        values = np.loadtxt(block[1:], ndmin=2)
+        rows.append(np.column_stack([np.full(len(values), step), values]))
+    data = np.vstack(rows) if rows else np.empty((0, len(names) + 1))
+    frame = pd.DataFrame(data, columns=["step", *names])
+    frame["step"] = frame["step"].astype(np.int64)
+    frame["Chunk"] = frame["Chunk"].astype(np.int64)
+    return frame
 
 
 def read_ave_time(path: str | Path) -> pd.DataFrame:
@@ -52,3 +125,79 @@ def read_ave_time(path: str | Path) -> pd.DataFrame:
         names = handle.readline().lstrip("#").split()
     frame = pd.read_csv(path, sep=r"\s+", comment="#", header=None, names=names)
     return frame.rename(columns={"TimeStep": "step"})
+
+
+# ------------------------------------------------------------------ dumps
+def _dump_columns(path: Path) -> list[str] | None:
+    """The per-atom columns of a dump (its first ``ITEM: ATOMS`` line); None when the file
+    holds no complete header."""
+    with open(path) as handle:
+        for line in handle:
+            if line.startswith("ITEM: ATOMS"):
+                return line.split()[2:]
+    return None
+
+
+def iter_dump(path: str | Path) -> Iterator[tuple[int, pd.DataFrame]]:
+    """Frames of a LAMMPS ``dump custom`` text file: (timestep, table of per-grain columns,
+    in the file's order, one row per grain sorted by id). Read with MDAnalysis (module
+    doc); a last frame cut short by a crash is left out."""
+    path = Path(path)
+    columns = _dump_columns(path) if path.stat().st_size else None
+    if not columns:
+        return
+    from MDAnalysis.coordinates.LAMMPS import DumpReader
+
+    with warnings.catch_warnings():  # MDAnalysis warns about what it does not know here
+        warnings.simplefilter("ignore")
+        reader = DumpReader(
+            str(path), lammps_coordinate_convention="unscaled", additional_columns=columns,
+            convert_units=False,  # LAMMPS lj units as written, not MDAnalysis's A and ps
+            dt=1.0,  # frames are told apart by their step; MDAnalysis's time is unused
+        )  # fmt: skip
+    try:
+        for index in range(reader.n_frames):
+            try:
+                ts = reader[index]
+            except (EOFError, ValueError, IndexError):  # a frame cut short by a crash
+                return
+            yield int(ts.data["step"]), _frame_table(ts, columns)
+    finally:
+        reader.close()
+
+
+def _frame_table(ts: object, columns: list[str]) -> pd.DataFrame:
+    data = ts.data  # type: ignore[attr-defined]
+    frame = pd.DataFrame({name: np.asarray(data[name], dtype=float) for name in columns})
+    for name in _INT_COLUMNS:
+        if name in frame:
+            frame[name] = frame[name].round().astype(int)
+    return frame
+
+
+def read_dump(path: str | Path) -> list[tuple[int, pd.DataFrame]]:
+    """Every frame of a dump file (see :func:`iter_dump`)."""
+    return list(iter_dump(path))
+
+
+def read_snapshots(path: str | Path, first_step: int, last_step: int) -> list[pd.DataFrame]:
+    """Per-grain snapshots of a dump with first_step < step <= last_step (each frame's
+    step in ``frame.attrs["step"]``)."""
+    frames = []
+    for step, frame in iter_dump(path):
+        if first_step < step <= last_step:
+            frame.attrs["step"] = step
+            frames.append(frame)
+    return frames
+
+
+# ------------------------------------------------------------------ logs
+def log_errors(path: str | Path) -> list[str]:
+    """The ERROR lines of a LAMMPS log (``lammps.formats.LogFile``); [] when the log is
+    missing or unreadable."""
+    try:
+        from lammps.formats import LogFile
+
+        return [line.strip() for line in LogFile(str(path)).errors if line.startswith("ERROR")]
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, RuntimeError):
+        return []

@@ -9,10 +9,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from lammps_heap import cli, engine, fits
-from lammps_heap.analysis import analyze_table
+from lammps_heap import cli, engine
+from lammps_heap.analysis import analyze_table, fits
+from lammps_heap.analysis.profiles import disc_fraction_snapshots
 from lammps_heap.config import load_config
-from lammps_heap.profiles import disc_fraction_snapshots, read_ave_chunk
+from lammps_heap.outputs import read_ave_chunk
 
 from .conftest import TINY
 
@@ -185,7 +186,7 @@ def _moving_frames(with_images: bool, speed_of_y, n_frames=11, dt_steps=1000, le
 
 
 def test_displacement_velocity_recovers_the_grains_speeds_across_the_periodic_box():
-    from lammps_heap.profiles import displacement_velocity
+    from lammps_heap.analysis.profiles import displacement_velocity
 
     edges = np.arange(0.0, 10.5, 0.5)
     speed = lambda y: 1e-6 * np.exp(y / 1.5)  # noqa: E731 - creep over six decades

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from lammps_heap.bed import bed_coverage
+from lammps_heap.engine.bed import bed_coverage
 
 from .conftest import TINY
 

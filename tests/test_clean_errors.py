@@ -270,9 +270,9 @@ def nothing_runs(monkeypatch):
 
     from lammps_heap import crosscheck
 
-    monkeypatch.setattr(sw, "execute_jobs", refuse)
+    monkeypatch.setattr(sw.execution, "execute_jobs", refuse)
     monkeypatch.setattr(engine.HeapRun, "execute", refuse)
-    monkeypatch.setattr(crosscheck, "main_table", refuse)
+    monkeypatch.setattr(crosscheck, "crosscheck_report", refuse)
 
 
 @pytest.mark.parametrize(("name", "argv"), BAD_INPUTS, ids=[n for n, _ in BAD_INPUTS])

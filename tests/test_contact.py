@@ -6,8 +6,7 @@ import math
 
 import pytest
 
-from lammps_heap import contact
-from lammps_heap.config import load_config
+from lammps_heap.config import contact, load_config
 
 
 def test_damping_ratio_for_e_088():

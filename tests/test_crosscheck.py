@@ -16,11 +16,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from lammps_heap import cli, contact, crosscheck, reference
-from lammps_heap.config import load_config
-from lammps_heap.deck import environment, render_deck
-from lammps_heap.errors import RunError
-from lammps_heap.reference import (
+from lammps_heap import cli, crosscheck
+from lammps_heap.config import contact, load_config
+from lammps_heap.crosscheck import reference
+from lammps_heap.crosscheck.reference import (
     CONVENTIONS,
     GRANULAR,
     HOOKE_HISTORY,
@@ -31,6 +30,8 @@ from lammps_heap.reference import (
     project_spring,
     rotate_spring,
 )
+from lammps_heap.deck import environment, render_deck
+from lammps_heap.errors import RunError
 
 pytestmark = pytest.mark.lammps
 

@@ -16,7 +16,7 @@ import pytest
 
 from lammps_heap import rundir
 from lammps_heap import sweep as sw
-from lammps_heap.rundir import split_blocks
+from lammps_heap.outputs import split_blocks
 
 from .conftest import DATA
 

@@ -15,8 +15,7 @@ import pytest
 
 from lammps_heap import cli, engine, rundir
 from lammps_heap.config import load_config
-from lammps_heap.outputs import read_ave_time
-from lammps_heap.rundir import split_blocks
+from lammps_heap.outputs import read_ave_time, split_blocks
 
 from .conftest import DATA, TINY
 

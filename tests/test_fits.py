@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from lammps_heap import fits
-from lammps_heap.profiles import mean_and_error
+from lammps_heap.analysis import fits
+from lammps_heap.analysis.stats import mean_and_error
 
 N_SEEDS = 200
 
@@ -171,7 +171,7 @@ def test_mu_of_i_that_decreases_is_not_constrained():
 
 
 def test_independent_replicas_combine_as_such():
-    from lammps_heap.profiles import combine_replicas
+    from lammps_heap.analysis.stats import combine_replica_tables as combine_replicas
 
     rng = np.random.default_rng(4)
     truth, se = 2.0, 0.3
@@ -180,8 +180,16 @@ def test_independent_replicas_combine_as_such():
         for _ in range(400)
     ]
     both = combine_replicas(tables)
-    assert both["vx_err"].tolist() == pytest.approx([se / 20, se / 20])
+    # the one replica rule (lammps_heap.analysis.stats): max(propagated, scatter / sqrt(n)),
+    # here both about se / sqrt(400) = se / 20
+    assert (both["vx_err"] >= se / 20 - 1e-12).all()
+    assert both["vx_err"].tolist() == pytest.approx([se / 20, se / 20], rel=0.15)
     assert abs(both["vx"] - truth).max() < 4 * se / 20
+    # column by column it is the sweep's rule for one quantity
+    from lammps_heap.analysis.stats import combine_replicas as combine_values
+
+    one = combine_values([t["vx"].iloc[0] for t in tables], [se] * len(tables))
+    assert (both["vx"].iloc[0], both["vx_err"].iloc[0]) == pytest.approx((one.value, one.stderr))
     with pytest.raises(ValueError, match="share their bins"):
         combine_replicas([tables[0], tables[1].assign(y=[0.3, 0.8])])
 

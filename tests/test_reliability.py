@@ -17,7 +17,7 @@ import pytest
 
 from lammps_heap import rundir
 from lammps_heap import sweep as sw
-from lammps_heap.rundir import split_blocks
+from lammps_heap.outputs import split_blocks
 
 from .conftest import DATA
 
@@ -217,7 +217,7 @@ def test_a_rerun_leaves_a_point_that_is_still_running_alone(tmp_path, monkeypatc
         entry = json.loads((out / "index.json").read_text())["points"][0]
         assert entry["status"] == "running" and f"pid {holder.pid}" in entry["message"]
         # The task itself, were it scheduled, waits for the lock and then leaves it alone.
-        monkeypatch.setattr(sw, "LOCK_WAIT_S", 0.5)
+        monkeypatch.setattr(sw.execution, "LOCK_WAIT_S", 0.5)
         result = sw.run_point_task(str(point), sweep.points[0].key, "sweep-x", False)
         assert result["status"] == "running"
         assert _snapshot(point) == before

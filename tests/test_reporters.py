@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 
-from lammps_heap.reporters import ProgressBar, RunLog, default_reporters
+from lammps_heap.engine.reporters import ProgressBar, RunLog, default_reporters
 
 
 def test_progress_bar_shows_stage_steps_time_and_flow():
@@ -30,10 +30,10 @@ def test_run_log_appends_timestamped_lines(tmp_path):
 
 
 def test_quiet_or_no_terminal_means_no_bar(tmp_path):
-    assert [type(r) for r in default_reporters(tmp_path, quiet=True)] == [RunLog]
+    assert [type(r) for r in default_reporters(tmp_path, verbose=False)] == [RunLog]
     # pytest's captured stderr is not a terminal
-    assert [type(r) for r in default_reporters(tmp_path, quiet=False)] == [RunLog]
-    assert default_reporters(tmp_path, quiet=False, rank=1) == []
+    assert [type(r) for r in default_reporters(tmp_path)] == [RunLog]
+    assert default_reporters(tmp_path, rank=1) == []
 
 
 def test_atomic_writes_have_ordinary_permissions(tmp_path):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lammps_heap.steady import detect_steady, drift_z, equilibration
+from lammps_heap.engine.steady import detect_steady, drift_z, equilibration
 
 
 def _ar1(rng, n, phi=0.5, sigma=1.0):

@@ -32,7 +32,8 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from lammps_heap import fits, plots
+from lammps_heap import plots
+from lammps_heap.analysis import fits
 
 HERE = Path(__file__).resolve().parent
 FLOWING = ("done",)
@@ -104,7 +105,7 @@ def _flow_rate(path: Path, window) -> tuple[float, float]:
     of the mean from pymbar's statistical inefficiency."""
     if not path.exists() or not window:
         return math.nan, math.nan
-    from lammps_heap.profiles import mean_and_error
+    from lammps_heap.analysis.stats import mean_and_error
 
     m = pd.read_csv(path)
     q = m["flow_rate"][(m["step"] > window[0]) & (m["step"] <= window[1])].to_numpy()

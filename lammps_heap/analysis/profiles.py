@@ -1,8 +1,9 @@
 """Depth profiles from a run's raw output, each value with a standard error.
 
-Profile building is kept apart from fitting (lammps_heap.fits): this module turns
-``fix ave/chunk`` blocks and per-grain snapshots into a table per depth y (in d, from the
-floor), and the fits take any such table, from this package or from elsewhere.
+Profile building is kept apart from fitting (lammps_heap.analysis.fits): this module turns
+``fix ave/chunk`` blocks and per-grain snapshots (read by lammps_heap.outputs) into a table
+per depth y (in d, from the floor), and the fits take any such table, from this package or
+from elsewhere.
 
 Conventions (README, "Profile columns"):
 - Volumes are slab volumes V_bin = L * gap * dy; the 3D volume fraction ``phi_3d`` is the
@@ -24,58 +25,12 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from lammps_heap.outputs import iter_dump
-from lammps_heap.rundir import split_blocks
-
-
-def read_ave_chunk(path: str | Path) -> pd.DataFrame:
-    """A ``fix ave/chunk`` file as a tidy table: one row per (step, chunk), columns named
-    by the file's header (``Chunk Coord1 Ncount density/number vx ...``) plus ``step``."""
-    header, blocks = split_blocks(Path(path).read_text(), "ave_chunk")
-    if len(header) < 3:
-        raise ValueError(f"{path}: not a fix ave/chunk file (no 3-line header)")
-    names = header[2].lstrip("#").split()
-    rows = []
-    for step, block in blocks:
-        values = np.loadtxt(block[1:], ndmin=2)
-        rows.append(np.column_stack([np.full(len(values), step), values]))
-    data = np.vstack(rows) if rows else np.empty((0, len(names) + 1))
-    frame = pd.DataFrame(data, columns=["step", *names])
-    frame["step"] = frame["step"].astype(np.int64)
-    frame["Chunk"] = frame["Chunk"].astype(np.int64)
-    return frame
-
-
-def statistical_inefficiency(series: np.ndarray) -> float:
-    """g >= 1 of a time series (pymbar.timeseries.statistical_inefficiency); 1 when the
-    series is constant or too short to say."""
-    series = np.asarray(series, dtype=float)
-    if len(series) < 4 or np.ptp(series) == 0 or not np.all(np.isfinite(series)):
-        return 1.0
-    from lammps_heap.steady import pymbar_timeseries
-
-    try:
-        return max(1.0, float(pymbar_timeseries().statistical_inefficiency(series)))
-    except Exception:  # pymbar refuses degenerate series: treat them as uncorrelated
-        return 1.0
-
-
-def mean_and_error(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Column means of ``samples`` (n_blocks x n_bins) and their standard errors
-    sqrt(g s^2 / n), g the statistical inefficiency of each column's block series."""
-    samples = np.asarray(samples, dtype=float)
-    n = samples.shape[0]
-    mean = samples.mean(axis=0)
-    if n < 2:
-        return mean, np.full_like(mean, np.nan)
-    var = samples.var(axis=0, ddof=1)
-    g = np.array([statistical_inefficiency(samples[:, j]) for j in range(samples.shape[1])])
-    return mean, np.sqrt(g * var / n)
+from lammps_heap.analysis.stats import mean_and_error
+from lammps_heap.errors import AnalysisError
 
 
 @dataclass(frozen=True)
@@ -223,17 +178,6 @@ def displacement_velocity(
     return v, err
 
 
-def read_snapshots(path: str | Path, first_step: int, last_step: int) -> list[pd.DataFrame]:
-    """Per-grain snapshots of a dump with first_step < step <= last_step (each frame's
-    step in ``frame.attrs["step"]``)."""
-    frames = []
-    for step, frame in iter_dump(path):
-        if first_step < step <= last_step:
-            frame.attrs["step"] = step
-            frames.append(frame)
-    return frames
-
-
 @dataclass(frozen=True)
 class Profiles:
     """Window-averaged profiles: ``table`` has one row per bin, a column per quantity and a
@@ -263,7 +207,7 @@ def build_profiles(
     lo, hi = window
     inside = chunks[(chunks["step"] > lo) & (chunks["step"] <= hi)]
     if inside.empty:
-        raise ValueError(f"no profile blocks in the averaging window ({lo}, {hi}]")
+        raise AnalysisError(f"no profile blocks in the averaging window ({lo}, {hi}]")
     blocks = block_profiles(inside, cell)
     table = pd.DataFrame({"y": blocks["coord"][0]})
     for name in PROFILE_COLUMNS:
@@ -393,26 +337,3 @@ def momentum_balance(
         wall_share_y=float(fy.sum() * dy / weight_y) if weight_y else math.nan,
         smooth=smooth,
     )
-
-
-def combine_replicas(tables: list[pd.DataFrame]) -> pd.DataFrame:
-    """Independent replicas of one point (same parameters, other seeds) on the same bins:
-    the mean over replicas, with error sqrt(sum se_i^2) / n (independent estimates).
-
-    Columns without an ``_err`` partner (``y``) must agree and are kept as they are.
-    """
-    if not tables:
-        raise ValueError("no replicas to combine")
-    first = tables[0]
-    for other in tables[1:]:
-        if len(other) != len(first) or not np.allclose(other["y"], first["y"]):
-            raise ValueError("replicas must share their bins (same y column)")
-    out = first.copy()
-    n = len(tables)
-    for name in first.columns:
-        err = f"{name}_err"
-        if name.endswith("_err") or err not in first.columns:
-            continue
-        out[name] = np.mean([t[name].to_numpy() for t in tables], axis=0)
-        out[err] = np.sqrt(np.sum([np.square(t[err].to_numpy()) for t in tables], axis=0)) / n
-    return out

@@ -11,6 +11,9 @@ goodness of fit (reduced chi^2), or ``ok = False`` with the reason it could not 
   2005) on the dense-flow points.
 - :func:`fit_line`: straight lines across runs (l_nu vs tan theta, lambda vs h).
 
+Every straight line (the creep fit on log V_x, the local decay length, the lines across
+runs) is the one weighted least-squares fit :func:`weighted_line`.
+
 Standard errors come from the covariance of a weighted least-squares fit with the
 per-point errors taken as absolute (``absolute_sigma``); where no errors are given the
 residual scatter sets them.
@@ -87,6 +90,50 @@ def _errors(err: np.ndarray | None, n: int) -> tuple[np.ndarray | None, bool]:
     if not np.all(np.isfinite(err)) or np.any(err <= 0):
         return None, False
     return err, True
+
+
+@dataclass(frozen=True)
+class Line:
+    """y = intercept + slope x by weighted least squares (:func:`weighted_line`):
+    ``covariance`` of (intercept, slope), ``chi2_reduced`` (NaN with fewer than 3 points),
+    ``absolute``: the errors were given and taken as absolute, else the covariance is
+    scaled by the residual scatter."""
+
+    intercept: float
+    slope: float
+    covariance: np.ndarray
+    chi2_reduced: float
+    n_points: int
+    absolute: bool
+
+    @property
+    def intercept_err(self) -> float:
+        return math.sqrt(self.covariance[0, 0])
+
+    @property
+    def slope_err(self) -> float:
+        return math.sqrt(self.covariance[1, 1])
+
+
+def weighted_line(x: np.ndarray, y: np.ndarray, y_err: np.ndarray | None = None) -> Line:
+    """Weighted linear least squares y = a + b x with weights 1/y_err^2.
+
+    With errors (all finite and > 0) the covariance of (a, b) is (D^T W D)^-1, errors
+    taken as absolute; without them the weights are 1 and the covariance is scaled by the
+    reduced residual sum of squares (dof = max(1, n - 2)). Needs 2 points with distinct x.
+    """
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    sigma, absolute = _errors(y_err, len(x))
+    w = np.ones_like(x) if sigma is None else 1.0 / sigma**2
+    design = np.column_stack([np.ones_like(x), x])
+    cov = np.linalg.inv(design.T @ (design * w[:, None]))
+    a, b = cov @ (design.T @ (w * y))
+    resid = y - (a + b * x)
+    dof = len(x) - 2
+    chi2 = float((w * resid**2).sum() / dof) if dof > 0 else math.nan
+    if not absolute:
+        cov = cov * float((w * resid**2).sum() / max(1, dof))
+    return Line(float(a), float(b), cov, chi2, len(x), absolute)
 
 
 def _curve_fit(name, model, x, y, err, p0, bounds, names, window) -> FitResult:
@@ -249,29 +296,22 @@ def fit_creep(
                        int(sel.sum()), window)  # fmt: skip
     ys, logv = y[sel] - lo, np.log(vx[sel])
     sig = None if err is None else err[sel] / vx[sel]
-    sig, absolute = _errors(sig, len(ys))
-    w = np.ones_like(ys) if sig is None else 1.0 / sig**2
-    # weighted linear least squares: log V = a + b (y - y_ref)
-    design = np.column_stack([np.ones_like(ys), ys])
-    cov = np.linalg.inv(design.T @ (design * w[:, None]))
-    a, b = cov @ (design.T @ (w * logv))
-    resid = logv - (a + b * ys)
-    dof = len(ys) - 2
-    chi2 = float((w * resid**2).sum() / dof) if dof > 0 else math.nan
-    if not absolute:
-        cov = cov * chi2  # errors from the scatter
+    # log V = a + b (y - y_ref), weighted by sigma_log (errors from the scatter without)
+    line = weighted_line(ys, logv, sig)
+    a, b = line.intercept, line.slope
     if not b > 0:
         return _failed("creep", f"V_x does not grow with y in {window} (slope {b:.3g})",
                        len(ys), window)  # fmt: skip
-    b_err = math.sqrt(cov[1, 1])
+    b_err = line.slope_err
     lam = 1.0 / b
     params = {
         "lambda": Estimate(lam, b_err / b**2),
-        "v0": Estimate(math.exp(a), math.exp(a) * math.sqrt(cov[0, 0])),
+        "v0": Estimate(math.exp(a), math.exp(a) * line.intercept_err),
         "inverse_lambda": Estimate(b, b_err),
         "y_ref": Estimate(lo, 0.0),
     }
-    return FitResult("creep", True, params, window, len(ys), chi2 if absolute else math.nan)
+    chi2 = line.chi2_reduced if line.absolute else math.nan
+    return FitResult("creep", True, params, window, len(ys), chi2)
 
 
 @dataclass(frozen=True)
@@ -310,16 +350,11 @@ def local_decay_length(
         if sel.sum() < 3:
             continue
         ys, logv = y[sel] - yc, np.log(vx[sel])
-        w = np.ones_like(ys) if err is None else (vx[sel] / err[sel]) ** 2
-        design = np.column_stack([np.ones_like(ys), ys])
-        cov = np.linalg.inv(design.T @ (design * w[:, None]))
-        _, b = cov @ (design.T @ (w * logv))
-        if err is None:
-            resid = logv - design @ (cov @ (design.T @ (w * logv)))
-            cov = cov * float(resid @ resid) / max(1, len(ys) - 2)
+        line = weighted_line(ys, logv, None if err is None else err[sel] / vx[sel])
+        b = line.slope
         if b > 0:
             length[k] = 1.0 / b
-            length_err[k] = math.sqrt(cov[1, 1]) / b**2
+            length_err[k] = line.slope_err / b**2
     return LocalDecay(y, length, length_err, span)
 
 
@@ -441,8 +476,15 @@ def fit_line(x: np.ndarray, y: np.ndarray, y_err: np.ndarray | None = None) -> F
         return _failed("line", f"too few points ({len(x)}) for a line with errors", len(x))
     if np.ptp(x) == 0:
         return _failed("line", "all x values are equal", len(x))
-    return _curve_fit(
-        "line", lambda t, s, c: s * t + c, x, y, err, p0=(0.0, float(np.mean(y))),
-        bounds=(-np.inf, np.inf), names=("slope", "intercept"),
-        window=(float(x.min()), float(x.max())),
-    )  # fmt: skip
+    line = weighted_line(x, y, err)
+    cov = line.covariance
+    if not np.all(np.isfinite(cov)):
+        return _failed("line", "the fit is degenerate (infinite parameter errors)", len(x))
+    params = {
+        "slope": Estimate(line.slope, line.slope_err),
+        "intercept": Estimate(line.intercept, line.intercept_err),
+    }
+    chi2 = line.chi2_reduced if line.absolute else math.nan
+    covariance = ((cov[1, 1], cov[1, 0]), (cov[0, 1], cov[0, 0]))  # (slope, intercept)
+    window = (float(x.min()), float(x.max()))
+    return FitResult("line", True, params, window, len(x), chi2, covariance=covariance)

@@ -12,7 +12,6 @@ naming the key, the value and the rule.
 
 from __future__ import annotations
 
-import difflib
 import math
 import tomllib
 import types
@@ -21,8 +20,13 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from lammps_heap import contact
-from lammps_heap.errors import ConfigError
+from lammps_heap.config import contact
+from lammps_heap.config.overrides import (
+    Overrides,
+    apply_overrides,
+    override_pairs,
+)
+from lammps_heap.errors import ConfigError, did_you_mean
 
 # Solid (disc) fraction assumed to turn a pile height into a grain count: the mid-plane
 # disc fraction measured in settled reference piles, 0.84-0.87 (shared/notes/physics.md).
@@ -146,7 +150,7 @@ class Material:
 
     @property
     def damping_ratio(self) -> float:
-        """zeta = -ln e / sqrt(pi^2 + ln^2 e) (lammps_heap.contact)."""
+        """zeta = -ln e / sqrt(pi^2 + ln^2 e) (lammps_heap.config.contact)."""
         return contact.damping_ratio(self.restitution)
 
     @property
@@ -351,7 +355,7 @@ class Steady:
     always uses the fixed protocol: transient_steps, then average_steps).
 
     mode: ``detect`` (equilibration detection on the monitored series, see
-        lammps_heap.steady) or ``fixed`` (average after exactly transient_steps).
+        lammps_heap.engine.steady) or ``fixed`` (average after exactly transient_steps).
     max_transient_steps: in ``detect`` mode, give up with status ``not_steady`` when the
         flow is not stationary this many steps after the tilt.
     min_effective_samples: uncorrelated samples each monitored series needs after its
@@ -606,21 +610,6 @@ SECTIONS: dict[str, type] = {
 ALTERNATIVE_KEYS = {("grains", "pile_height")}
 
 
-def parse_override(text: str) -> tuple[str, str, Any]:
-    """``section.key=value`` -> (section, key, value); value is read as TOML when it can be
-    (numbers, booleans, quoted strings), else taken as a bare word."""
-    key, sep, raw = text.partition("=")
-    key = key.strip()
-    section, dot, name = key.partition(".")
-    if not sep or not dot or not section or not name:
-        raise ConfigError("--set", text, "must look like section.key=value")
-    try:
-        value = tomllib.loads(f"v = {raw.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw.strip()
-    return section, name, value
-
-
 def _field_types(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
@@ -648,11 +637,16 @@ def _coerce(key: str, value: Any, annotation: Any) -> Any:
     return value
 
 
+def known_settings() -> list[str]:
+    """Every dotted setting name a configuration (or a sweep) may set."""
+    names = [f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in fields(cls)]
+    return names + [f"{s}.{k}" for s, k in sorted(ALTERNATIVE_KEYS)]
+
+
 def _check_keys(data: dict[str, Any]) -> None:
     for section, table in data.items():
         if section not in SECTIONS:
-            hint = difflib.get_close_matches(section, SECTIONS, n=1)
-            rule = "unknown section" + (f" (did you mean [{hint[0]}]?)" if hint else "")
+            rule = "unknown section" + did_you_mean(section, SECTIONS, lambda s: f"[{s}]")
             raise ConfigError(section, table if not isinstance(table, dict) else "...", rule)
         if not isinstance(table, dict):
             raise ConfigError(section, table, "must be a table of settings")
@@ -660,23 +654,18 @@ def _check_keys(data: dict[str, Any]) -> None:
         known += [k for s, k in ALTERNATIVE_KEYS if s == section]
         for key in table:
             if key not in known:
-                hint = difflib.get_close_matches(key, known, n=1)
-                rule = "unknown setting" + (f" (did you mean {section}.{hint[0]}?)" if hint else "")
-                raise ConfigError(f"{section}.{key}", table[key], rule)
+                hint = did_you_mean(key, known, lambda k, s=section: f"{s}.{k}")
+                raise ConfigError(f"{section}.{key}", table[key], "unknown setting" + hint)
 
 
-def config_from_dict(
-    data: dict[str, Any], overrides: list[str] | tuple[str, ...] = ()
-) -> SimulationConfig:
-    """Build a validated configuration from a TOML-shaped dict and ``--set`` overrides."""
-    merged: dict[str, dict[str, Any]] = {
-        s: dict(t) if isinstance(t, dict) else t for s, t in data.items()
-    }
-    for text in overrides:
-        section, key, value = parse_override(text)
-        table = merged.setdefault(section, {})
-        if isinstance(table, dict):
-            table[key] = value
+def config_from_dict(data: dict[str, Any], overrides: Overrides = ()) -> SimulationConfig:
+    """Build a validated configuration from a TOML-shaped dict and overrides: ``--set``
+    texts (``["protocol.theta=40"]``) or a mapping (``{"protocol.theta": 40}``); see
+    :mod:`lammps_heap.config.overrides`."""
+    merged: dict[str, Any] = {s: dict(t) if isinstance(t, dict) else t for s, t in data.items()}
+    pairs = override_pairs(overrides)
+    if pairs:
+        merged = apply_overrides(merged, pairs)
     _check_keys(merged)
 
     typed: dict[str, dict[str, Any]] = {}
@@ -727,11 +716,14 @@ def _resolve_pile_height(merged: dict, typed: dict, grains: Grains) -> None:
     typed["grains"]["count"] = max(1, round(count))
 
 
-def load_config(
-    path: str | Path | None, overrides: list[str] | tuple[str, ...] = ()
-) -> SimulationConfig:
-    """Read a TOML configuration (None: the defaults) and apply ``--set`` overrides."""
-    data = read_toml(path, "CONFIG") if path is not None else {}
+def load_config(path: str | Path | None = None, overrides: Overrides = ()) -> SimulationConfig:
+    """Read a TOML configuration (None: the defaults) and apply overrides (``--set`` texts
+    or a mapping of dotted setting names to values, see :func:`config_from_dict`).
+
+    >>> load_config(None, {"protocol.theta": 40}).protocol.theta
+    40.0
+    """
+    data = read_toml(path, "{path|CONFIG}") if path is not None else {}
     return config_from_dict(data, overrides)
 
 

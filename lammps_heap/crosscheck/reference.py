@@ -8,7 +8,7 @@ unit normal n pointing from j to i, overlap delta = R_i + R_j - |x_i - x_j| > 0:
     |F_t| <= mu |F_n|                                 (Coulomb: Delta_s is truncated)
 
 with gamma_n = eta_n = 2 zeta sqrt(m_eff k_n) set per pair from the restitution e
-(:func:`lammps_heap.contact.normal_damping`), m_eff = m_i m_j / (m_i + m_j). A sidewall is
+(:func:`lammps_heap.config.contact.normal_damping`), m_eff = m_i m_j / (m_i + m_j). A sidewall is
 a sphere of infinite mass and radius (a plane, m_eff = m_i) with its own mu; a frozen bed
 grain has infinite mass (m_eff = m_i) and never moves. Spheres are solid: I = m D^2 / 10.
 Newton's equations are integrated by velocity-Verlet at a fixed time step.
@@ -56,7 +56,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lammps_heap.contact import normal_damping
+from lammps_heap.config.contact import normal_damping
 
 # Lever arms from a sphere's centre to the contact point (the paper names neither).
 # velocity: the contact point's velocity is that of each sphere's surface,

@@ -1,5 +1,5 @@
 """Cross-check of the contact law: LAMMPS as this package configures it, against the
-independent implementation in :mod:`lammps_heap.reference` and against analytic answers.
+independent implementation in :mod:`lammps_heap.crosscheck.reference` and against analytic answers.
 
 Every scenario is a small :class:`Scene` (spheres, flat walls, frozen bed grains, gravity)
 that both sides integrate from the same initial state at the configured time step. The
@@ -17,7 +17,7 @@ code, and each measured quantity becomes :class:`Row`\\ s of one table:
 
 Each scenario runs with the kernel (``material.kernel``) that a heap deck of its mass model
 uses (:func:`scene_config`), and the reference with that kernel's conventions
-(:data:`lammps_heap.reference.CONVENTIONS`); every row names its kernel. One more
+(:data:`lammps_heap.crosscheck.reference.CONVENTIONS`); every row names its kernel. One more
 scenario, :class:`KernelDifference`, runs the same equal_mass scenes with both kernels and
 measures how far apart they end up (on both sides: the difference must be the same).
 
@@ -38,13 +38,19 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from lammps_heap import contact
-from lammps_heap.config import SimulationConfig
-from lammps_heap.deck import NEIGHBOR_SKIN, environment, format_value
-from lammps_heap.errors import ConfigError, RunError
-from lammps_heap.reference import CONVENTIONS, Conventions, Law, Plane, Spheres
+from lammps_heap.config import SimulationConfig, contact
+from lammps_heap.crosscheck.reference import Conventions
+from lammps_heap.crosscheck.scenes import (
+    Grain,
+    Scene,
+    Trajectory,
+    Wall,
+    run_lammps,
+    run_reference,
+    scene_config,
+)
+from lammps_heap.errors import RunError
 
-TEMPLATE = "crosscheck.lmp.j2"
 IMPACT_SPEED = 1.0  # sqrt(gd): a typical collision speed in the surface flow
 PHASES = 16  # head-on runs per pair class, contact starting at (k + 1/2)/PHASES of a step
 OBLIQUE_PHASES = 4
@@ -91,198 +97,6 @@ TOL_INCLINE = 1e-3  # incline accelerations vs (5/7) g sin(theta), g (sin - mu c
 # sqrt(k_n / m_eff), the stiffest contact), so those tolerances follow from it (x 2).
 TOL_PACK_X = 1e-9  # d (measured <= 5e-12 after 3000 steps over 12 seeds: roundoff growth)
 TOL_PACK_KE = 1e-6  # relative, kinetic energy at the last step
-
-
-# ------------------------------------------------------------------ scenes and runs
-def as_written(value: float) -> float:
-    """The number LAMMPS reads for ``value``: decks carry 12 significant digits
-    (:func:`lammps_heap.deck.format_value`). Scenes hold only such numbers, so that both
-    sides start from the same state to the last bit."""
-    return float(format_value(float(value)))
-
-
-@dataclass(frozen=True)
-class Grain:
-    """One sphere: position (d), velocity (sqrt(gd)), spin (sqrt(g/d)), diameter (d),
-    mass (m); a frozen grain is a bed grain of infinite mass that never moves."""
-
-    position: tuple[float, float, float]
-    diameter: float
-    mass: float
-    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    omega: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    frozen: bool = False
-
-    def __post_init__(self) -> None:
-        for name in ("position", "velocity", "omega"):
-            object.__setattr__(self, name, tuple(as_written(c) for c in getattr(self, name)))
-        object.__setattr__(self, "diameter", as_written(self.diameter))
-        object.__setattr__(self, "mass", as_written(self.mass))
-
-
-@dataclass(frozen=True)
-class Wall:
-    """Flat walls normal to ``axis`` (``yplane``/``zplane``) at lo and/or hi (None: none),
-    one ``fix wall/gran`` with mu_w."""
-
-    fix_id: str
-    axis: str
-    lo: float | None
-    hi: float | None
-
-    def __post_init__(self) -> None:
-        for name in ("lo", "hi"):
-            if getattr(self, name) is not None:
-                object.__setattr__(self, name, as_written(getattr(self, name)))
-
-    @property
-    def index(self) -> int:
-        return {"xplane": 0, "yplane": 1, "zplane": 2}[self.axis]
-
-
-@dataclass(frozen=True)
-class Scene:
-    """What both sides integrate: spheres, walls, gravity (None: none), steps."""
-
-    grains: tuple[Grain, ...]
-    steps: int
-    timestep: float
-    walls: tuple[Wall, ...] = ()
-    gravity: tuple[float, float, float] | None = None
-    skin: float = NEIGHBOR_SKIN
-
-    def __post_init__(self) -> None:
-        if self.gravity is not None:
-            object.__setattr__(self, "gravity", tuple(as_written(c) for c in self.gravity))
-
-    @property
-    def bed_ids(self) -> list[int]:
-        """LAMMPS ids (1-based, in creation order) of the frozen grains."""
-        return [k + 1 for k, g in enumerate(self.grains) if g.frozen]
-
-    @property
-    def box(self) -> tuple[float, ...]:
-        """A closed box 5 d around every grain and wall."""
-        points = np.array([g.position for g in self.grains])
-        lo, hi = points.min(axis=0) - 5.0, points.max(axis=0) + 5.0
-        for w in self.walls:
-            for value in (w.lo, w.hi):
-                if value is not None:
-                    lo[w.index] = min(lo[w.index], value - 5.0)
-                    hi[w.index] = max(hi[w.index], value + 5.0)
-        return tuple(float(v) for pair in zip(lo, hi, strict=True) for v in pair)
-
-    @property
-    def diameters(self) -> np.ndarray:
-        return np.array([g.diameter for g in self.grains])
-
-    @property
-    def masses(self) -> np.ndarray:
-        return np.array([g.mass for g in self.grains])
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """Per-step state of a scene, arrays (steps + 1, N, 3): step 0 is the initial state;
-    forces and torques are those at each step's positions (zero on frozen grains)."""
-
-    x: np.ndarray
-    v: np.ndarray
-    omega: np.ndarray
-    f: np.ndarray
-    torque: np.ndarray
-
-
-_FIELDS = ("x", "v", "omega", "f", "torque")
-
-
-def run_lammps(
-    config: SimulationConfig,
-    scene: Scene,
-    tangential_damping: float | None = None,
-    freeze_bed: bool = True,
-) -> Trajectory:
-    """Integrate the scene in LAMMPS, one ``run 1`` at a time, reading the state by id.
-
-    ``tangential_damping`` and ``freeze_bed`` exist only to show that a wrong deck fails
-    the cross-check: leave them at their defaults for the deck the heap runs use.
-    """
-    from lammps import lammps  # loadable: importing lammps_heap preloaded libmpi
-
-    macros = environment().get_template(TEMPLATE).make_module({"material": config.material})
-    deck = str(macros.scene(scene, xt=tangential_damping, freeze_bed=freeze_bed))
-    step = str(macros.advance(1))
-    lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-    try:
-        lmp.commands_string(deck)
-        frames = [_lammps_state(lmp, len(scene.grains))]
-        for _ in range(scene.steps):
-            lmp.command(step)
-            frames.append(_lammps_state(lmp, len(scene.grains)))
-    except Exception as exc:  # LAMMPS raises a bare Exception carrying its ERROR line
-        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-        raise RunError(f"cross-check scene failed in LAMMPS: {first}", first) from None
-    finally:
-        lmp.close()
-    return Trajectory(*(np.array([frame[k] for frame in frames]) for k in range(len(_FIELDS))))
-
-
-def _lammps_state(lmp, n: int) -> list[np.ndarray]:
-    ids = np.asarray(lmp.numpy.extract_atom("id"))[:n]
-    order = np.argsort(ids)
-    return [np.array(lmp.numpy.extract_atom(name)[:n])[order] for name in _FIELDS]
-
-
-def scene_config(config: SimulationConfig, mass_model: str) -> SimulationConfig:
-    """The configuration a heap deck of ``mass_model`` would run: material.mass_model =
-    mass_model, and material.kernel as configured if it is valid for that mass model, else
-    ``auto`` (which resolves by the mass model: hooke_history is exact for equal_mass only)."""
-    material = config.material
-    try:
-        material = replace(material, mass_model=mass_model)
-    except ConfigError as exc:
-        if exc.key != "material.kernel":
-            raise
-        material = replace(material, mass_model=mass_model, kernel="auto")
-    return replace(config, material=material)
-
-
-def run_reference(
-    config: SimulationConfig, scene: Scene, conventions: Conventions | None = None
-) -> Trajectory:
-    """Integrate the scene with :class:`lammps_heap.reference.Spheres`, with the
-    conventions of the configured kernel (``conventions`` overrides them: test-only)."""
-    m = config.material
-    if conventions is None:
-        conventions = CONVENTIONS[m.resolved_kernel]
-    planes = []
-    for w in scene.walls:
-        if w.lo is not None:
-            planes.append(Plane(w.index, w.lo, +1, as_written(m.mu_w)))
-        if w.hi is not None:
-            planes.append(Plane(w.index, w.hi, -1, as_written(m.mu_w)))
-    gravity = (0.0, 0.0, 0.0)
-    if scene.gravity is not None:
-        g = np.asarray(scene.gravity, dtype=float)
-        gravity = tuple(g / np.linalg.norm(g))
-    spheres = Spheres(
-        x=[g.position for g in scene.grains],
-        v=[g.velocity for g in scene.grains],
-        omega=[g.omega for g in scene.grains],
-        diameter=scene.diameters,
-        mass=scene.masses,
-        frozen=[g.frozen for g in scene.grains],
-        law=Law(*(as_written(c) for c in (m.k_n, m.k_t, m.restitution, m.mu_g))),
-        planes=tuple(planes),
-        gravity=gravity,
-        dt=scene.timestep,
-        conventions=conventions,
-    )
-    frames = [[getattr(spheres, name).copy() for name in _FIELDS]]
-    for _ in range(scene.steps):
-        spheres.step()
-        frames.append([getattr(spheres, name).copy() for name in _FIELDS])
-    return Trajectory(*(np.array([frame[k] for frame in frames]) for k in range(len(_FIELDS))))
 
 
 # ------------------------------------------------------------------ rows
@@ -388,7 +202,7 @@ class HeadOn:
     """Head-on impacts of one pair class at IMPACT_SPEED, PHASES copies side by side.
 
     Answer: e (the damping is set from it pair by pair) and
-    t_c = pi / sqrt(k_n/m_eff - (eta_n/2 m_eff)^2) (lammps_heap.contact.contact_time).
+    t_c = pi / sqrt(k_n/m_eff - (eta_n/2 m_eff)^2) (lammps_heap.config.contact.contact_time).
     """
 
     pair: contact.PairClass
@@ -468,7 +282,7 @@ def friction_impulse_factor(e: float) -> float:
     e_max v_n (where delta'' = 0: omega_d t = pi - 2 asin(zeta)), then attracts while the
     speed falls back to e v_n. So the integral of F_n is (1 + e) m_eff v_n and that of
     |F_n| is (1 - e + 2 e_max) m_eff v_n, with e_max = e exp(2 zeta asin(zeta) /
-    sqrt(1 - zeta^2)). The Coulomb limit uses |F_n| (lammps_heap.reference): the friction
+    sqrt(1 - zeta^2)). The Coulomb limit uses |F_n| (lammps_heap.crosscheck.reference): the friction
     impulse of a contact that slides throughout is mu kappa m_eff v_n. kappa = 1.885841
     for e = 0.88 (1 + e = 1.88), 1 for e = 1.
     """
@@ -788,7 +602,7 @@ class KernelDifference:
     """The two kernels on the same equal_mass scenes (gran/hooke/history is exact there
     only): the oblique grain-on-grain impacts and the packing, each run in LAMMPS with
     pair granular and with gran/hooke/history, and in the reference with the conventions
-    of each (lammps_heap.reference.CONVENTIONS).
+    of each (lammps_heap.crosscheck.reference.CONVENTIONS).
 
     Rows report D = hooke_history - granular, LAMMPS's in the lammps column, the
     reference's in the reference column: for the impacts, D of omega R/v_n and of v_t'/v_t
@@ -969,19 +783,40 @@ def format_json(rows: Sequence[Row]) -> str:
     return json.dumps(data, indent=1) + "\n"
 
 
-def main_table(config: SimulationConfig, as_json: bool = False) -> int:
-    """Run the cross-check, print the table (or JSON) on stdout; 0 if every row passes."""
-    import sys
+@dataclass(frozen=True)
+class Report:
+    """Every row of a cross-check and the kernel each mass model ran with."""
 
+    rows: tuple[Row, ...]
+    kernels: dict[str, str]
+
+    @property
+    def failed(self) -> list[Row]:
+        return [r for r in self.rows if not r.passed]
+
+    @property
+    def passed(self) -> bool:
+        return not self.failed
+
+    @property
+    def exit_status(self) -> int:
+        """0 if every row passes, else 1 (``lammps-heap crosscheck``)."""
+        return 0 if self.passed else 1
+
+    def summary(self) -> str:
+        """``N of M rows pass (kernels: ...)``."""
+        used = ", ".join(f"{k} for {model}" for model, k in self.kernels.items())
+        n = len(self.rows)
+        return f"{n - len(self.failed)} of {n} rows pass (kernels: {used})"
+
+    def text(self, as_json: bool = False) -> str:
+        """The table (:func:`format_table`) or its JSON (:func:`format_json`)."""
+        return format_json(self.rows) if as_json else format_table(self.rows)
+
+
+def crosscheck_report(config: SimulationConfig) -> Report:
+    """Run every scenario of the cross-check (:func:`run_crosscheck`)."""
     rows = run_crosscheck(config)
-    sys.stdout.write(format_json(rows) if as_json else format_table(rows))
-    failed = [r for r in rows if not r.passed]
     kernels = {model: scene_config(config, model).material.resolved_kernel
                for model in contact.MASS_MODELS}  # fmt: skip
-    used = ", ".join(f"{k} for {model}" for model, k in kernels.items())
-    print(
-        f"lammps-heap: crosscheck: {len(rows) - len(failed)} of {len(rows)} rows pass "
-        f"(kernels: {used})",
-        file=sys.stderr,
-    )
-    return 0 if not failed else 1
+    return Report(tuple(rows), kernels)

@@ -19,6 +19,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from lammps_heap.errors import ConfigError
+
 MASS_MODELS = ("equal_mass", "constant_density")
 # LAMMPS implementations of the law (README, "Kernels"): auto picks the fastest exact one.
 KERNELS = ("auto", "granular", "hooke_history")
@@ -50,6 +52,11 @@ def contact_time(m_eff: float, k_n: float, e: float) -> float:
     return math.pi / math.sqrt(k_n / m_eff - (eta / (2.0 * m_eff)) ** 2)
 
 
+def _unknown_mass_model(mass_model: str) -> ConfigError:
+    rule = f"unknown mass model; expected one of {', '.join(MASS_MODELS)}"
+    return ConfigError("material.mass_model", mass_model, rule)
+
+
 def grain_mass(diameter: float, mass_model: str) -> float:
     """Mass of a grain of this diameter, in m.
 
@@ -60,7 +67,7 @@ def grain_mass(diameter: float, mass_model: str) -> float:
         return 1.0
     if mass_model == "constant_density":
         return diameter**3
-    raise ValueError(f"unknown mass model {mass_model!r}; expected one of {MASS_MODELS}")
+    raise _unknown_mass_model(mass_model)
 
 
 def grain_density(mass_model: str) -> float:
@@ -70,7 +77,7 @@ def grain_density(mass_model: str) -> float:
     density of the reference grain, 6/pi, as for ``constant_density``.
     """
     if mass_model not in MASS_MODELS:
-        raise ValueError(f"unknown mass model {mass_model!r}; expected one of {MASS_MODELS}")
+        raise _unknown_mass_model(mass_model)
     return 6.0 / math.pi
 
 

@@ -15,6 +15,7 @@ the state: create_atoms, set, velocity, group, run), and goes on from there.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import shutil
@@ -25,19 +26,21 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 import lammps_heap
 from lammps_heap import rundir
-from lammps_heap.bed import BedCoverage, bed_coverage
 from lammps_heap.config import SimulationConfig, load_config, to_toml
 from lammps_heap.deck import environment, render_deck, split_stages
+from lammps_heap.engine.bed import BedCoverage, bed_coverage
+from lammps_heap.engine.reporters import Reporter, RunLog, default_reporters
+from lammps_heap.engine.steady import MONITORED, SteadyState, detect_steady
 from lammps_heap.errors import ConfigError, RunDirError, RunError
-from lammps_heap.reporters import Reporter, RunLog, default_reporters
-from lammps_heap.rundir import Progress
-from lammps_heap.steady import MONITORED, SteadyState, detect_steady
+from lammps_heap.rundir import Progress, RunSummary
+from lammps_heap.session import Lammps, is_lammps_error, lammps_error
+
+logger = logging.getLogger(__name__)
 
 # Commands that define rather than change the state: replayed after read_restart.
 REPLAY_COMMANDS = frozenset(
@@ -48,7 +51,6 @@ REPLAY_COMMANDS = frozenset(
         "compute_modify",
     }
 )  # fmt: skip
-MONITOR_COLUMNS = ("step", "time", *MONITORED, "n_wall_lo", "n_wall_hi")
 CHECKPOINTS_KEPT = 2
 BED_TYPE = 2  # the atom type of the glued bed (templates/heap.lmp.j2, stage glue)
 
@@ -107,7 +109,7 @@ class HeapRun:
         self.reporters = reporters if reporters is not None else []
         self.templates = environment().get_template("engine.lmp.j2").module
         self.stop = StopRequest()
-        self.lmp: Any = None
+        self.lmp: Lammps | None = None
         self.rank = 0
         self.monitor: list[dict[str, float]] = []
         self.progress = Progress()
@@ -117,47 +119,38 @@ class HeapRun:
 
     # ----------------------------------------------------------------- LAMMPS plumbing
     def _open_lammps(self, append_log: bool) -> None:
-        from lammps import lammps
-
-        self.lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-        self.rank = int(self.lmp.extract_setting("world_rank"))
+        self.lmp = Lammps()
+        self.rank = self.lmp.rank
         self._command(self.templates.open_log(append_log))
 
+    @property
+    def _lmp(self) -> Lammps:
+        if self.lmp is None:  # pragma: no cover - every stage runs after _open_lammps
+            raise RunError("LAMMPS is not open")
+        return self.lmp
+
     def _command(self, text: str) -> None:
-        self.lmp.commands_string(str(text))
-
-    def _extract_scalar(self, compute_id: str) -> float:
-        return float(self.lmp.extract_compute(compute_id, 0, 0))
-
-    def _variable(self, name: str) -> float:
-        return float(self.lmp.extract_variable(name))
+        self._lmp.commands(text)
 
     def _sample_monitor(self, step: int) -> None:
-        row = {
-            "step": step,
-            "time": step * self.config.protocol.timestep,
-            "ke_mobile": self._extract_scalar("ke_mobile"),
-            "flow_rate": self._variable("flow_rate"),
-            "vx_creep": self._variable("vx_creep"),
-            "n_wall_lo": self._extract_scalar("n_wall_lo"),
-            "n_wall_hi": self._extract_scalar("n_wall_hi"),
-        }
+        """The monitored series at ``step``: every column of the deck's thermo_style,
+        from LAMMPS's last thermo output (the end of the chunk just run)."""
+        row: dict[str, float] = {"step": step, **self._lmp.thermo()}
+        row["step"] = step
         self.monitor.append(row)
 
     def _bed_coverage(self) -> BedCoverage:
-        """The glued bed's coverage (lammps_heap.bed), from every rank's atoms."""
-        n = int(self.lmp.get_natoms())
-        x = np.ctypeslib.as_array(self.lmp.gather_atoms("x", 1, 3), shape=(3 * n,))
-        radius = np.ctypeslib.as_array(self.lmp.gather_atoms("radius", 1, 1), shape=(n,))
-        types = np.ctypeslib.as_array(self.lmp.gather_atoms("type", 0, 1), shape=(n,))
-        bed = types == BED_TYPE
+        """The glued bed's coverage (lammps_heap.engine.bed), from every rank's atoms."""
+        x = self._lmp.gather("x", 3)
+        radius = self._lmp.gather("radius")
+        bed = self._lmp.gather("type", integer=True) == BED_TYPE
         g, geo = self.config.grains, self.config.geometry
-        return bed_coverage(x.reshape(n, 3)[bed, 0], radius[bed], geo.length, g.d_min)
+        return bed_coverage(x[bed, 0], radius[bed], geo.length, g.d_min)
 
     def _any_rank(self, flag: bool) -> bool:
         """A vote: True on every rank when ``flag`` is True on any rank."""
         self._command(self.templates.vote(1 if flag else 0))
-        return self._extract_scalar("lammps_heap_vote") > 0.5
+        return self._lmp.scalar("lammps_heap_vote") > 0.5
 
     def _all_ranks_stop(self) -> bool:
         """The stop vote: True on every rank when any rank was asked to stop."""
@@ -169,9 +162,7 @@ class HeapRun:
             rundir.atomic_write_text(self.run_dir / name, text)
 
     def _write_monitor(self) -> None:
-        lines = [",".join(MONITOR_COLUMNS)]
-        lines += [",".join(repr(row[c]) for c in MONITOR_COLUMNS) for row in self.monitor]
-        self._write(rundir.MONITOR, "\n".join(lines) + "\n")
+        self._write(rundir.MONITOR, rundir.monitor_text(self.monitor))
 
     def _checkpoint(self) -> None:
         """Write a checkpoint (under a temporary name, renamed once complete), then its
@@ -191,7 +182,7 @@ class HeapRun:
             reporter.message(text)
 
     # ----------------------------------------------------------------- the protocol
-    def execute(self, resume: bool = False) -> dict[str, Any]:
+    def execute(self, resume: bool = False) -> RunSummary:
         """Run (or resume) the point; returns the summary written to summary.json."""
         started = time.monotonic()
         status, message, lammps_message = "running", "", ""
@@ -208,8 +199,9 @@ class HeapRun:
         except RunError as exc:
             status, message, lammps_message = "failed", str(exc), exc.lammps_message
         except Exception as exc:  # LAMMPS raises a bare Exception carrying its ERROR line
-            status, lammps_message = "failed", _lammps_error(exc, self.run_dir)
-            if lammps_message.startswith("ERROR"):
+            status = "failed"
+            lammps_message = lammps_error(exc, self.run_dir / "log.lammps")
+            if is_lammps_error(lammps_message):
                 message = f"LAMMPS failed in stage {self.progress.stage}: {lammps_message}"
             else:  # not LAMMPS: our own bug or environment; say so plainly
                 lammps_message = ""
@@ -227,7 +219,7 @@ class HeapRun:
         self._log(f"status {status}: {message}")
         for reporter in self.reporters:
             reporter.close()
-        return summary
+        return RunSummary.from_dict(summary, self.run_dir)
 
     def _close_lammps(self) -> None:
         if self.lmp is not None:
@@ -265,8 +257,8 @@ class HeapRun:
                 self._command(self.templates.vote_setup())
             elif name == "glue" and not replayed:
                 self.progress.bed = {
-                    "grains": int(self._variable("n_bed")),
-                    "mobile": int(self._variable("n_mobile")),
+                    "grains": int(self._lmp.variable("n_bed")),
+                    "mobile": int(self._lmp.variable("n_mobile")),
                     **self._bed_coverage().to_dict(),
                 }
                 if self.progress.bed["mobile"] == 0:
@@ -293,7 +285,9 @@ class HeapRun:
         the index of the stage to go on with (its definitions already replayed)."""
         names = list(stages)
         self.progress = checkpoint.progress
-        self.monitor, dropped = _read_monitor(self.run_dir / rundir.MONITOR, self.progress.step)
+        self.monitor, dropped = rundir.read_monitor(
+            self.run_dir / rundir.MONITOR, self.progress.step
+        )
         if dropped:
             self._log(f"monitor.csv: {dropped} unreadable lines dropped")
         if self.rank == 0:
@@ -304,7 +298,7 @@ class HeapRun:
         for name in names[: current + 1]:
             for command in deck_commands(stages[name]):
                 if _first_word(command) in REPLAY_COMMANDS:
-                    self.lmp.command(command)
+                    self._lmp.command(command)
         self._command(self.templates.vote_setup())
         self._log(f"resumed at step {self.progress.step} in stage {self.progress.stage}")
         return current
@@ -317,7 +311,7 @@ class HeapRun:
             length = _run_length(command)
             if length is None:
                 if not replayed:
-                    self.lmp.command(command)
+                    self._lmp.command(command)
                 continue
             if self._chunked_run(name, length) == "interrupted":
                 return "interrupted"
@@ -396,9 +390,9 @@ class HeapRun:
         self._last_precision_check = step
         reached = False
         if self.rank == 0:
-            from lammps_heap.analysis import precision
+            from lammps_heap import analysis
 
-            errors = precision(self.run_dir, self.config, (start, step))
+            errors = analysis.precision(self.run_dir, self.config, (start, step))
             reached = all(e <= st.target_rel_error for e in errors.values())
             shown = ", ".join(f"{k} {v:.3g}" for k, v in errors.items())
             verdict = "reached" if reached else "not yet"
@@ -427,7 +421,7 @@ class HeapRun:
         verdict = detect_steady(
             np.array([r["step"] for r in rows]),
             {k: np.array([r[k] for r in rows]) for k in MONITORED},
-            mobile_mass=self._variable("mobile_mass"),
+            mobile_mass=self._lmp.variable("mobile_mass"),
             min_start_step=tilt + pr.transient_steps,
             min_effective_samples=st.min_effective_samples,
             arrested_speed=st.arrested_speed,
@@ -518,40 +512,6 @@ class HeapRun:
         }
 
 
-def _read_monitor(path: Path, up_to: int) -> tuple[list[dict[str, float]], int]:
-    """monitor.csv's rows up to step ``up_to``, and how many lines could not be read (a
-    damaged file loses those samples, not the run)."""
-    try:
-        lines = path.read_text(errors="replace").splitlines()
-    except OSError:
-        return [], 0
-    rows, dropped = [], 0
-    for line in lines[1:]:
-        try:
-            values = [float(v) for v in line.split(",")]
-            row = dict(zip(MONITOR_COLUMNS, values, strict=True))
-        except ValueError:
-            dropped += 1
-            continue
-        row["step"] = int(row["step"])
-        if row["step"] <= up_to:
-            rows.append(row)
-    return rows, dropped
-
-
-def _lammps_error(exc: BaseException, run_dir: Path) -> str:
-    """LAMMPS's own words: the exception text, or the first ERROR line of log.lammps."""
-    text = str(exc).strip()
-    if "ERROR" in text:
-        return text.splitlines()[0]
-    log = run_dir / "log.lammps"
-    if log.exists():
-        for line in log.read_text(errors="replace").splitlines():
-            if line.startswith("ERROR"):
-                return line.strip()
-    return text or type(exc).__name__
-
-
 def _lammps_version() -> str:
     try:
         from importlib.metadata import version
@@ -579,12 +539,14 @@ def prepare_run_dir(
     found = rundir.inspect(run_dir, check_lock=False, verify=False)
     if found.status != "pending" and not force:
         if found.status == "interrupted":
-            hint = "resume it (--resume) or start over (--force)"
+            hint = "resume it ({resume=True|--resume}) or start over ({force=True|--force})"
         elif found.status == "damaged":
             hint = f"{found.note}"
         else:
-            hint = "overwrite it with --force"
-        raise ConfigError("--out", str(run_dir), f"holds a run with status {found.status}; {hint}")
+            hint = "overwrite it with {force=True|--force}"
+        raise ConfigError(
+            "{run_dir|--out}", str(run_dir), f"holds a run with status {found.status}; {hint}"
+        )
     for name in KNOWN_FILES:
         if not (keep_log and name == rundir.RUN_LOG):
             (run_dir / name).unlink(missing_ok=True)
@@ -618,14 +580,16 @@ def plan_run(
     run_dir = Path(run_dir)
     if not resume:
         if config is None:
-            raise ValueError("a fresh run needs a configuration")
+            raise ConfigError("config", None, "a fresh run needs a configuration")
         prepare_run_dir(config, run_dir, force)
         return config, run_dir, False
     if not (run_dir / rundir.CONFIG).exists():
-        raise ConfigError("--resume", str(run_dir), "holds no run (no config.toml)")
+        raise ConfigError("{run_dir|--resume}", str(run_dir), "holds no run (no config.toml)")
     found = rundir.inspect(run_dir, check_lock=False)
     if found.status in rundir.FINISHED:
-        raise ConfigError("--resume", str(run_dir), f"holds a finished run (status {found.status})")
+        raise ConfigError(
+            "{run_dir|--resume}", str(run_dir), f"holds a finished run (status {found.status})"
+        )
     if found.status == "damaged":
         raise RunDirError(str(run_dir), found.note)
     config = load_config(run_dir / rundir.CONFIG)
@@ -633,12 +597,14 @@ def plan_run(
         prepare_run_dir(config, run_dir, force=True, keep_log=True)
         _tell(run_dir, "no checkpoint yet: starting over from step 0")
         return config, run_dir, False
-    if not (run_dir / rundir.DECK).exists():
+    config_path, deck_path = run_dir / rundir.CONFIG, run_dir / rundir.DECK
+    if not deck_path.exists():
         raise RunDirError(str(run_dir), (
             "deck.lmp, the deck this run started with and a resume replays, is missing; "
-            f"restore it with: lammps-heap deck {run_dir / rundir.CONFIG} -o "
-            f"{run_dir / rundir.DECK} (the same package version renders the same deck), or "
-            "start over with --force"
+            f"restore it with: {{lammps_heap.write_deck(lammps_heap.load_config('{config_path}'), "
+            f"'{deck_path}')|lammps-heap deck {config_path} -o {deck_path}}} (the same package "
+            "version renders the same deck), or "
+            "start over with {force=True|--force}"
         ))  # fmt: skip
     for note in found.findings:
         _tell(run_dir, f"found: {note}")
@@ -652,9 +618,10 @@ def plan_run(
 
 
 def _tell(run_dir: Path, text: str) -> None:
-    """Say what a resume found or did: in run.log and on stderr."""
+    """Say what a resume found or did: in run.log and in the log (a warning: whoever
+    resumes should know)."""
     RunLog(run_dir).message(text)
-    print(f"lammps-heap: {run_dir}: {text}", file=sys.stderr)
+    logger.warning("%s: %s", run_dir, text)
 
 
 def run_point(
@@ -663,18 +630,80 @@ def run_point(
     *,
     resume: bool = False,
     force: bool = False,
-    quiet: bool = False,
+    ranks: int = 1,
+    verbose: bool | None = None,
+    quiet: bool | None = None,
     reporters: list[Reporter] | None = None,
-) -> dict[str, Any]:
-    """Run one point into ``run_dir`` (or resume it); returns the summary.
+) -> RunSummary:
+    """Run one point into ``run_dir`` (or resume it); returns its :class:`RunSummary`.
 
-    The run directory is locked for the whole run (:func:`rundir.locked`): a second
-    writer gets :class:`~lammps_heap.errors.RunInProgress`.
+    ``ranks``: MPI ranks (mpiexec from the mpich wheel); ``verbose``: progress bars (None:
+    on a terminal or in a notebook; ``quiet=True`` is ``verbose=False``); ``reporters``
+    replaces the default ones (the run log and the bars). The run directory is locked
+    for the whole run (:func:`rundir.locked`): a second writer gets
+    :class:`~lammps_heap.errors.RunInProgress`.
     """
     with rundir.locked(run_dir, create=not resume):
-        config, run_dir, resuming = plan_run(config, run_dir, resume=resume, force=force)
-        reps = reporters if reporters is not None else default_reporters(run_dir, quiet)
-        return HeapRun(config, run_dir, reps).execute(resume=resuming)
+        return execute_point(
+            config, run_dir, resume=resume, force=force, ranks=ranks,
+            verbose=False if quiet else verbose, reporters=reporters,
+        )  # fmt: skip
+
+
+def execute_point(
+    config: SimulationConfig | None,
+    run_dir: str | Path,
+    *,
+    resume: bool = False,
+    force: bool = False,
+    ranks: int = 1,
+    verbose: bool | None = None,
+    reporters: list[Reporter] | None = None,
+) -> RunSummary:
+    """:func:`run_point` for a caller that holds ``run_dir``'s lock already."""
+    if ranks < 1:
+        raise ConfigError("{ranks|--ranks}", ranks, "must be >= 1")
+    config, path, resuming = plan_run(config, run_dir, resume=resume, force=force)
+    if ranks == 1:
+        reps = reporters if reporters is not None else default_reporters(path, verbose)
+        return HeapRun(config, path, reps).execute(resume=resuming)
+    argv = ["run", "--execute", str(path), "--mode", "resume" if resuming else "fresh"]
+    argv += ["--quiet"] if verbose is False else []
+    command, env = mpi_command(ranks, argv)
+    code = run_ranks(command, env)
+    try:
+        return RunSummary.load(path)
+    except RunDirError:
+        raise RunError(
+            f"mpiexec exited with status {code} and no summary", run_dir=str(path)
+        ) from None
+
+
+def run_ranks(command: list[str], env: dict[str, str]) -> int:
+    """Run mpiexec until its ranks end (the caller holds the run directory's lock).
+
+    SIGINT and SIGTERM here are passed on to mpiexec, which passes them to every rank
+    (each checkpoints and stops at the next block); mpiexec gets SIGTERM if this
+    process dies (:func:`children.die_with_parent`), so no rank outlives it.
+    """
+    import subprocess
+
+    from lammps_heap.engine.children import die_with_parent
+
+    proc = subprocess.Popen(command, env=env, preexec_fn=die_with_parent(signal.SIGTERM))
+
+    def forward(signum: int, frame: object) -> None:
+        if proc.poll() is None:
+            proc.send_signal(signum)
+
+    main = threading.current_thread() is threading.main_thread()
+    signals = (signal.SIGINT, signal.SIGTERM) if main else ()
+    previous = {s: signal.signal(s, forward) for s in signals}
+    try:
+        return proc.wait()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def mpi_command(ranks: int, argv: list[str]) -> tuple[list[str], dict[str, str]]:
@@ -686,7 +715,7 @@ def mpi_command(ranks: int, argv: list[str]) -> tuple[list[str], dict[str, str]]
         "mpiexec"
     )
     if mpiexec is None:
-        raise ConfigError("--ranks", ranks, "needs mpiexec (pip install 'lammps[mpi]')")
+        raise ConfigError("{ranks|--ranks}", ranks, "needs mpiexec (pip install 'lammps[mpi]')")
     env = dict(os.environ)
     libs = lib_dir()
     if libs:

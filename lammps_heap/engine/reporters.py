@@ -2,6 +2,10 @@
 
 The engine calls every reporter at the start and end of each stage, after each chunk of
 steps, and with one-line messages. Reporters only observe; they never change a run.
+
+Progress bars follow a ``verbose`` argument (:func:`progress_wanted`): True shows them,
+False never, None (the default) on a terminal or in a Jupyter notebook, where tqdm draws
+a widget (``tqdm.auto``).
 """
 
 from __future__ import annotations
@@ -9,9 +13,39 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from lammps_heap import rundir
+
+
+def in_notebook() -> bool:
+    """True inside a Jupyter (IPython kernel) session."""
+    shell = sys.modules.get("IPython")
+    get = getattr(shell, "get_ipython", None) if shell is not None else None
+    ip = get() if get is not None else None
+    return ip is not None and getattr(ip, "kernel", None) is not None
+
+
+def progress_wanted(verbose: bool | None, stream: TextIO | None = None) -> bool:
+    """Whether to draw progress bars: ``verbose`` when given, else on a terminal (the
+    stream, stderr by default) or in a notebook."""
+    if verbose is not None:
+        return verbose
+    stream = stream or sys.stderr
+    return bool(getattr(stream, "isatty", lambda: False)()) or in_notebook()
+
+
+def progress_bar(**kwargs: Any) -> Any:
+    """A tqdm bar: the notebook widget in Jupyter, text on ``file`` elsewhere."""
+    if in_notebook():
+        from tqdm.auto import tqdm
+
+        kwargs.pop("file", None)
+        kwargs.pop("dynamic_ncols", None)
+        return tqdm(**kwargs)
+    from tqdm import tqdm as text_tqdm
+
+    return text_tqdm(**kwargs)
 
 
 class Reporter:
@@ -42,10 +76,8 @@ class ProgressBar(Reporter):
         self.timestep = 0.0
 
     def stage_started(self, stage: str, step: int, target: int, timestep: float) -> None:
-        from tqdm import tqdm
-
         self.timestep = timestep
-        self.bar = tqdm(
+        self.bar = progress_bar(
             total=target - step,
             desc=f"{stage:>7s}",
             unit="step",
@@ -95,11 +127,16 @@ class RunLog(Reporter):
         self._write(text)
 
 
-def default_reporters(run_dir: Path, quiet: bool, rank: int = 0) -> list[Reporter]:
-    """The run log always; a progress bar on a terminal unless ``quiet`` (rank 0 only)."""
+def default_reporters(
+    run_dir: Path, verbose: bool | None = None, rank: int = 0, *, quiet: bool | None = None
+) -> list[Reporter]:
+    """The run log always; progress bars when :func:`progress_wanted` (``quiet=True`` is
+    ``verbose=False``); rank 0 only."""
     if rank != 0:
         return []
+    if quiet:
+        verbose = False
     reporters: list[Reporter] = [RunLog(run_dir)]
-    if not quiet and sys.stderr.isatty():
+    if progress_wanted(verbose):
         reporters.append(ProgressBar())
     return reporters

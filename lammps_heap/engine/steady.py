@@ -13,23 +13,16 @@ detect_equilibration alone); the averaging window starts at the latest t0.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from lammps_heap.analysis.stats import pymbar_timeseries
+
 MONITORED = ("ke_mobile", "flow_rate", "vx_creep")
 MAX_DRIFT_Z = 3.0
-
-
-def pymbar_timeseries():
-    # pymbar logs a JAX notice on import; keep it off the user's terminal.
-    with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
-        from pymbar import timeseries
-    return timeseries
 
 
 @dataclass(frozen=True)

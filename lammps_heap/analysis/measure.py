@@ -2,7 +2,8 @@
 paper's fits and the momentum balance, as one result object.
 
 Side effects (reading a run directory, writing analysis.json and profiles.csv) live in
-:func:`analyze_run_dir` and :func:`write_analysis`; everything else is pure.
+:func:`analyze_run_dir` and :func:`write_analysis` (and :meth:`Analysis.load`, which reads
+them back); everything else is pure.
 """
 
 from __future__ import annotations
@@ -17,26 +18,39 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from lammps_heap import contact, fits, rundir
-from lammps_heap.config import SimulationConfig, load_config
-from lammps_heap.errors import LammpsHeapError
-from lammps_heap.profiles import (
-    Cell,
-    MomentumBalance,
-    build_profiles,
-    momentum_balance,
-    read_ave_chunk,
-    read_snapshots,
-)
+from lammps_heap import rundir
+from lammps_heap.analysis import fits
+from lammps_heap.analysis.profiles import Cell, MomentumBalance, build_profiles, momentum_balance
+from lammps_heap.config import SimulationConfig, contact, load_config
+from lammps_heap.errors import AnalysisError, RunDirError
+from lammps_heap.outputs import read_ave_chunk, read_snapshots
 
 ANALYSIS = "analysis.json"
 PROFILES_CSV = "profiles.csv"
 DRIFT_PARTS = 3  # successive parts of the averaging window for the drift check
 DECAY_SPAN = 4.0  # d: sliding window of the local decay length of V_x (about 8 bins)
-
-
-class AnalysisError(LammpsHeapError):
-    """The input cannot be analysed at all (a missing file, a table without y)."""
+# The headline quantities: name -> (the fit that gives it, its parameter there).
+QUANTITIES = {
+    "phi0": ("solid_fraction", "phi0"),
+    "y0": ("solid_fraction", "y0"),
+    "l_nu": ("solid_fraction", "l_nu"),
+    "h": ("solid_fraction", "h"),
+    "lambda": ("creep", "lambda"),
+    "lambda_displacement": ("creep_displacement", "lambda"),
+    "h_velocity": ("flowing", "h_v"),
+    "mu_s": ("mu_of_i", "mu_s"),
+    "mu_2": ("mu_of_i", "mu_2"),
+    "I0": ("mu_of_i", "I0"),
+}
+# analysis.json's name of each fit (Analysis.to_dict()["fits"]) -> the Analysis field.
+FIT_FIELDS = {
+    "solid_fraction": "solid_fraction",
+    "flowing_thickness": "flowing",
+    "creep": "creep",
+    "creep_displacement": "creep_displacement",
+    "mu_of_i": "mu_of_i",
+}
+BALANCE_COLUMNS = ("sigma_xy_predicted", "sigma_yy_predicted")
 
 
 @dataclass(frozen=True)
@@ -64,6 +78,105 @@ class Analysis:
     n_blocks: int = 0
     n_snapshots: int = 0
     notes: tuple[str, ...] = field(default_factory=tuple)
+
+    # ------------------------------------------------------------------ values
+    def fit(self, name: str) -> fits.FitResult | None:
+        """One fit by its analysis.json name (``solid_fraction``, ``flowing_thickness``,
+        ``creep``, ``creep_displacement``, ``mu_of_i``) or field name (``flowing``)."""
+        return getattr(self, FIT_FIELDS.get(name, name), None)
+
+    def estimate(self, name: str) -> fits.Estimate | None:
+        """A headline quantity (:data:`QUANTITIES`: phi0, y0, l_nu, h, lambda,
+        lambda_displacement, h_velocity, mu_s, mu_2, I0) with its standard error; None
+        when its fit could not be made (:meth:`reason` says why)."""
+        if name not in QUANTITIES:
+            raise AnalysisError(f"no quantity {name!r}; one of {', '.join(QUANTITIES)}")
+        fit_name, param = QUANTITIES[name]
+        result = self.fit(fit_name)
+        if result is None or not result.ok or param not in result.params:
+            return None
+        return result.params[param]
+
+    def value(self, name: str) -> float:
+        """A headline quantity's value (NaN when its fit could not be made)."""
+        est = self.estimate(name)
+        return math.nan if est is None else est.value
+
+    def reason(self, name: str) -> str:
+        """Why a quantity has no value ("" when it has one)."""
+        if self.estimate(name) is not None:
+            return ""
+        result = self.fit(QUANTITIES[name][0])
+        if result is None:
+            return "no displacements (too few snapshots)"
+        return result.reason or "no value"
+
+    @property
+    def estimates(self) -> dict[str, fits.Estimate | None]:
+        """Every headline quantity (None where its fit failed)."""
+        return {name: self.estimate(name) for name in QUANTITIES}
+
+    # ------------------------------------------------------------------ files
+    @classmethod
+    def load(cls, run_dir: str | Path) -> Analysis:
+        """The analysis stored in a run directory (analysis.json and profiles.csv, as
+        written by ``lammps-heap analyze`` or a sweep), without recomputing it."""
+        run_dir = Path(run_dir)
+        doc = rundir.read_json(run_dir / ANALYSIS)
+        if doc is None:
+            what = "is damaged" if (run_dir / ANALYSIS).exists() else "is missing"
+            raise RunDirError(str(run_dir), f"{ANALYSIS} {what} (analyse the run first)")
+        try:
+            profiles = pd.read_csv(run_dir / PROFILES_CSV)
+        except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+            raise RunDirError(str(run_dir), f"{PROFILES_CSV} cannot be read ({exc})") from None
+        return cls.from_dict(doc, profiles)
+
+    def save(self, run_dir: str | Path) -> None:
+        """Write analysis.json and profiles.csv into ``run_dir`` (:func:`write_analysis`)."""
+        write_analysis(self, run_dir)
+
+    @classmethod
+    def from_dict(cls, doc: dict[str, Any], profiles: pd.DataFrame | None = None) -> Analysis:
+        """An analysis from its JSON document (:meth:`to_dict`) and its profiles table
+        (profiles.csv; its momentum-balance columns go back into ``balance``)."""
+        table = profiles if profiles is not None else pd.DataFrame({"y": []})
+        stored = doc.get("fits") or {}
+
+        def fit(name: str, label: str) -> fits.FitResult:
+            return _fit_from_dict(label, stored.get(name))
+
+        balance = None
+        mb = doc.get("momentum_balance")
+        if isinstance(mb, dict):
+            cols = ["y", "sigma_xy", "sigma_xy_predicted", "sigma_yy", "sigma_yy_predicted"]
+            bal_table = table[[c for c in cols if c in table]].copy()
+            balance = MomentumBalance(
+                table=bal_table, **{k: _float(mb.get(k)) for k in (
+                    "residual_xy", "residual_yy", "mean_ratio_xy", "mean_ratio_yy",
+                    "wall_share_x", "wall_share_y")},
+                smooth=_float(mb.get("smooth")),
+            )  # fmt: skip
+        disp = stored.get("creep_displacement")
+        window = doc.get("window")
+        return cls(
+            source=str(doc.get("source", "")),
+            profiles=table.drop(columns=[c for c in BALANCE_COLUMNS if c in table]),
+            phi_column=str(doc.get("phi_column") or "phi_disc"),
+            solid_fraction=fit("solid_fraction", "solid_fraction"),
+            flowing=fit("flowing_thickness", "flowing_thickness"),
+            creep=fit("creep", "creep"),
+            mu_of_i=fit("mu_of_i", "mu_of_i"),
+            balance=balance,
+            systematics=_systematics_from_dict(doc.get("creep_systematics")),
+            creep_displacement=None if disp is None else fit("creep_displacement", "creep"),
+            systematics_displacement=_displacement_systematics(doc),
+            drift=tuple(doc.get("drift") or ()),
+            window=(int(window[0]), int(window[1])) if window else None,
+            n_blocks=int(doc.get("n_blocks") or 0),
+            n_snapshots=int(doc.get("n_snapshots") or 0),
+            notes=tuple(doc.get("notes") or ()),
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON document of ``analyze --json``: every headline number as
@@ -122,6 +235,56 @@ class Analysis:
 def _num(x: Any) -> Any:
     x = float(x)
     return x if math.isfinite(x) else None
+
+
+def _float(x: Any) -> float:
+    return math.nan if x is None else float(x)
+
+
+def _estimate(doc: Any) -> fits.Estimate:
+    doc = doc if isinstance(doc, dict) else {}
+    return fits.Estimate(_float(doc.get("value")), _float(doc.get("stderr")))
+
+
+def _fit_from_dict(name: str, doc: Any) -> fits.FitResult:
+    """A FitResult from its JSON form (FitResult.to_dict); a missing one failed."""
+    if not isinstance(doc, dict):
+        return fits.FitResult(name, False, reason="not in the stored analysis")
+    window = doc.get("window")
+    window = (float(window[0]), float(window[1])) if window else None
+    n = int(doc.get("n_points") or 0)
+    if not doc.get("ok"):
+        return fits.FitResult(name, False, window=window, n_points=n,
+                              reason=str(doc.get("reason", "")))  # fmt: skip
+    params = {k: _estimate(v) for k, v in doc.items() if isinstance(v, dict) and "value" in v}
+    return fits.FitResult(name, True, params, window, n, _float(doc.get("chi2_reduced")))
+
+
+def _displacement_systematics(doc: dict[str, Any]) -> fits.CreepSystematics | None:
+    """lambda_displacement's window systematic as stored (analysis.json keeps the number,
+    not the variants)."""
+    systematic, window = (
+        doc.get("lambda_displacement_systematic"),
+        doc.get("creep_displacement_window"),
+    )
+    if systematic is None or not window:
+        return None
+    return fits.CreepSystematics(
+        rule=_estimate(doc.get("lambda_displacement")),
+        window=(float(window[0]), float(window[1])), variants={},
+        systematic=float(systematic),
+    )  # fmt: skip
+
+
+def _systematics_from_dict(doc: Any) -> fits.CreepSystematics | None:
+    if not isinstance(doc, dict) or "lambda" not in doc:
+        return None
+    lo, hi = doc["window"]
+    return fits.CreepSystematics(
+        rule=_estimate(doc["lambda"]), window=(float(lo), float(hi)),
+        variants={k: _estimate(v) for k, v in (doc.get("variants") or {}).items()},
+        systematic=_float(doc.get("systematic")),
+    )  # fmt: skip
 
 
 def fit_profiles(
@@ -325,7 +488,7 @@ def precision(
     snapshots = read_snapshots(dump, *window) if dump.exists() else []
     try:
         profiles = build_profiles(chunks, cell_of(config), window, snapshots)
-    except ValueError:
+    except AnalysisError:
         return dict.fromkeys(PRECISION_QUANTITIES, math.inf)
     column = "phi_disc" if snapshots else "phi_disc_centre"
     phi_fit, _, creep, _ = fit_profiles(profiles.table, column)
@@ -403,3 +566,62 @@ def format_report(analysis: Analysis) -> str:
         ]
     lines += [f"note: {n}" for n in analysis.notes]
     return "\n".join(lines) + "\n"
+
+
+# Columns of a profile table that must hold finite numbers, and those that are standard
+# errors (> 0: the fits weight by 1/err^2).
+TABLE_NUMBERS = ("y", "phi", "vx", "mu", "inertial_number")
+TABLE_ERRORS = ("vx_err", "phi_err", "mu_err")
+
+
+def read_profile_table(path: str | Path) -> pd.DataFrame:
+    """A profile table for ``analyze``, read strictly: UTF-8 CSV, a header and at least
+    one row, every row as long as the header (a ragged row would shift columns), finite
+    numbers in the columns the fits use, standard errors > 0. AnalysisError otherwise."""
+    import csv
+
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise AnalysisError(f"{path}: not a text (UTF-8) CSV table") from None
+    except OSError as exc:
+        raise AnalysisError(f"{path}: cannot be read: {exc.strerror}") from None
+    try:
+        rows = [(n, row) for n, row in enumerate(csv.reader(text.splitlines()), 1) if row]
+    except csv.Error as exc:
+        raise AnalysisError(f"{path}: not a CSV table ({exc})") from None
+    if not rows:
+        raise AnalysisError(f"{path}: the table is empty (no header, no rows)")
+    (_, header), body = rows[0], rows[1:]
+    header = [name.strip() for name in header]
+    if not body:
+        raise AnalysisError(f"{path}: the table has a header but no rows")
+    if len(set(header)) != len(header):
+        raise AnalysisError(f"{path}: the header names a column twice: {','.join(header)}")
+    for line, row in body:
+        if len(row) != len(header):
+            raise AnalysisError(
+                f"{path}: line {line} has {len(row)} fields where the header has "
+                f"{len(header)} (a ragged table)"
+            )
+    table = pd.DataFrame([row for _, row in body], columns=header)
+    for name in (*TABLE_NUMBERS, *TABLE_ERRORS):
+        if name not in table:
+            continue
+        values = pd.to_numeric(table[name].str.strip(), errors="coerce")
+        bad = ~pd.Series(values.map(math.isfinite), index=table.index, dtype=bool)
+        if name in TABLE_ERRORS:
+            bad |= values.fillna(0) <= 0
+        if bad.any():
+            i = int(bad.to_numpy().argmax())
+            rule = (
+                "must be > 0 (a standard error)"
+                if name in TABLE_ERRORS
+                else "must be a finite number"
+            )
+            raise AnalysisError(
+                f"{path}: line {body[i][0]}: {name} = {table[name].iloc[i]!r} {rule}"
+            )
+        table[name] = values
+    return table

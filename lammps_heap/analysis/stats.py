@@ -1,0 +1,124 @@
+"""Statistics shared by the analysis, the engine and the sweep: the statistical
+inefficiency of a time series, means of correlated samples with their errors, and the one
+rule that combines independent replicas.
+
+- :func:`statistical_inefficiency` and :func:`mean_and_error`: block series of a run
+  (pymbar.timeseries; Chodera 2016, J. Chem. Theory Comput. 12, 1799);
+- :func:`combine_replicas`: replicas of one point (same parameters, other seeds), a value
+  with its standard error each: the mean, with standard error
+  max(sqrt(sum se_i^2)/n, s/sqrt(n)), the propagated error or the scatter between
+  replicas when that is larger. The sweep's tables and replica profiles
+  (:func:`combine_replica_tables`) both use it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from lammps_heap.errors import AnalysisError
+
+
+def pymbar_timeseries() -> Any:
+    """pymbar's ``timeseries`` module, imported quietly (pymbar logs a JAX notice on
+    import; keep it off the user's terminal)."""
+    with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+        from pymbar import timeseries
+    return timeseries
+
+
+def statistical_inefficiency(series: np.ndarray) -> float:
+    """g >= 1 of a time series (pymbar.timeseries.statistical_inefficiency); 1 when the
+    series is constant or too short to say."""
+    series = np.asarray(series, dtype=float)
+    if len(series) < 4 or np.ptp(series) == 0 or not np.all(np.isfinite(series)):
+        return 1.0
+    try:
+        return max(1.0, float(pymbar_timeseries().statistical_inefficiency(series)))
+    except Exception:  # pymbar refuses degenerate series: treat them as uncorrelated
+        return 1.0
+
+
+def mean_and_error(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Column means of ``samples`` (n_blocks x n_bins) and their standard errors
+    sqrt(g s^2 / n), g the statistical inefficiency of each column's block series."""
+    samples = np.asarray(samples, dtype=float)
+    n = samples.shape[0]
+    mean = samples.mean(axis=0)
+    if n < 2:
+        return mean, np.full_like(mean, np.nan)
+    var = samples.var(axis=0, ddof=1)
+    g = np.array([statistical_inefficiency(samples[:, j]) for j in range(samples.shape[1])])
+    return mean, np.sqrt(g * var / n)
+
+
+@dataclass(frozen=True)
+class ReplicaMean:
+    """The mean of a quantity over replicas, its standard error and how many entered."""
+
+    value: float
+    stderr: float
+    n: int
+
+
+def _combine(x: np.ndarray, se: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rule, column-wise on (n_replicas, ...) arrays: replicas without a value are
+    left out; an unknown se_i leaves the scatter alone; n = 1 keeps its own error."""
+    keep = np.isfinite(x)
+    n = keep.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(keep, x, 0.0).sum(axis=0) / n
+        known = np.all(np.isfinite(se) | ~keep, axis=0)
+        propagated = np.sqrt((np.where(keep, se, 0.0) ** 2).sum(axis=0)) / n
+        propagated = np.where(known, propagated, np.nan)
+        dev = np.where(keep, x - mean, 0.0)
+        spread = np.where(n > 1, np.sqrt((dev**2).sum(axis=0) / np.maximum(n - 1, 1)), np.nan)
+        spread = spread / np.sqrt(n)
+        stderr = np.fmax(propagated, spread)
+    mean = np.where(n > 0, mean, np.nan)
+    stderr = np.where(n > 0, stderr, np.nan)
+    return mean, stderr, n
+
+
+def combine_replicas(values: Sequence[float], stderrs: Sequence[float]) -> ReplicaMean:
+    """Mean over replicas x_bar = sum(x_i)/n, with standard error
+    max(sqrt(sum(se_i^2))/n, s/sqrt(n)), s the sample standard deviation of the x_i: the
+    propagated error, or the scatter between replicas when that is larger. Replicas
+    without a value are left out; an unknown se_i leaves the scatter alone; n = 1 keeps
+    its own error."""
+    x = np.asarray(values, dtype=float)
+    se = np.asarray(stderrs, dtype=float)
+    mean, stderr, n = _combine(x, se)
+    if int(n) == 0:
+        return ReplicaMean(math.nan, math.nan, 0)
+    return ReplicaMean(float(mean), float(stderr), int(n))
+
+
+def combine_replica_tables(tables: Sequence[pd.DataFrame]) -> pd.DataFrame:
+    """Profile tables of independent replicas of one point on the same bins, combined
+    column by column with the rule of :func:`combine_replicas` (each ``NAME`` with its
+    ``NAME_err``). Columns without an ``_err`` partner (``y``) must agree and are kept."""
+    if not tables:
+        raise AnalysisError("no replicas to combine")
+    first = tables[0]
+    for other in tables[1:]:
+        if len(other) != len(first) or not np.allclose(other["y"], first["y"]):
+            raise AnalysisError("replicas must share their bins (same y column)")
+    out = first.copy()
+    for name in first.columns:
+        err = f"{name}_err"
+        if name.endswith("_err") or err not in first.columns:
+            continue
+        mean, stderr, _ = _combine(
+            np.array([t[name].to_numpy(float) for t in tables]),
+            np.array([t[err].to_numpy(float) for t in tables]),
+        )
+        out[name], out[err] = mean, stderr
+    return out

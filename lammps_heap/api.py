@@ -1,0 +1,176 @@
+"""The package from Python: what the command line does, as functions that return objects.
+
+Every name here is re-exported by ``lammps_heap`` (``import lammps_heap as lh``):
+
+- configurations: :func:`load_config` (a TOML file, or the defaults, with overrides),
+  :func:`render_deck`, :func:`write_deck`, :func:`explain`;
+- one point: :func:`run_point` -> :class:`RunSummary`; :func:`analyze` (a run directory, a
+  CSV table or a DataFrame) -> :class:`Analysis`; :func:`plot_run` (its pictures);
+- sweeps: :func:`load_sweep` -> :class:`Sweep`; :func:`run_sweep` -> :class:`SweepReport`;
+  :func:`load_results` -> :class:`SweepResults` (DataFrames); :func:`plot_sweep`;
+- drawing onto your own matplotlib axes: :func:`plot_solid_fraction`,
+  :func:`plot_velocity`, :func:`plot_mu_of_i` (one or several :class:`ProfileSeries`),
+  :func:`plot_run_profiles`, :func:`plot_time_series`, :func:`plot_snapshot` (one run),
+  :func:`plot_lambda_vs_h`, :func:`plot_l_nu_vs_tan_theta`, :func:`sweep_series` (a
+  sweep).
+
+Errors are :class:`~lammps_heap.errors.LammpsHeapError` subclasses whose messages name
+Python arguments (``force=True``), not command-line flags. Library modules log through
+:mod:`logging` (``logging.basicConfig(level=logging.INFO)`` shows a sweep's progress
+lines); progress bars follow ``verbose`` (None: on a terminal or in a notebook).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import pandas as pd
+
+from lammps_heap import engine, rundir
+from lammps_heap.analysis import Analysis, analyze_run_dir, analyze_table, read_profile_table
+from lammps_heap.config import Overrides, SimulationConfig, load_config
+from lammps_heap.deck import explain, render_deck, write_deck
+from lammps_heap.errors import ConfigError, LammpsHeapError
+from lammps_heap.plots import (
+    ProfileSeries,
+    RunFigures,
+    plot_mu_of_i,
+    plot_run,
+    plot_run_profiles,
+    plot_snapshot,
+    plot_solid_fraction,
+    plot_time_series,
+    plot_velocity,
+)
+from lammps_heap.rundir import RunSummary
+from lammps_heap.sweep import (
+    Sweep,
+    SweepReport,
+    SweepResults,
+    load_sweep,
+    plot_l_nu_vs_tan_theta,
+    plot_lambda_vs_h,
+    plot_sweep,
+    run_sweep,
+    sweep_series,
+)
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "Analysis",
+    "LammpsHeapError",
+    "ProfileSeries",
+    "RunFigures",
+    "RunSummary",
+    "SimulationConfig",
+    "Sweep",
+    "SweepReport",
+    "SweepResults",
+    "analyze",
+    "explain",
+    "load_analysis",
+    "load_config",
+    "load_results",
+    "load_summary",
+    "load_sweep",
+    "plot_l_nu_vs_tan_theta",
+    "plot_lambda_vs_h",
+    "plot_mu_of_i",
+    "plot_run",
+    "plot_run_profiles",
+    "plot_snapshot",
+    "plot_solid_fraction",
+    "plot_sweep",
+    "plot_time_series",
+    "plot_velocity",
+    "render_deck",
+    "run_point",
+    "run_sweep",
+    "sweep_series",
+    "write_deck",
+]
+
+# Run statuses whose run directory holds data worth drawing.
+DRAWN = ("done", "arrested", "not_steady")
+
+
+def run_point(
+    config: SimulationConfig | str | Path | None,
+    run_dir: str | Path,
+    *,
+    resume: bool = False,
+    force: bool = False,
+    ranks: int = 1,
+    verbose: bool | None = None,
+    figures: bool = True,
+    overrides: Overrides = None,
+) -> RunSummary:
+    """Run one parameter point into ``run_dir`` and return how it ended.
+
+    ``config``: a :class:`SimulationConfig`, the path of a TOML configuration, or None
+    (the paper's values), with ``overrides`` (``{"protocol.theta": 40}``) on top; None
+    when resuming (``resume=True`` goes on from the newest checkpoint of ``run_dir``).
+    ``force=True`` overwrites a directory that holds a run. ``ranks``: MPI ranks.
+    ``verbose``: progress bars (None: on a terminal or in a notebook). ``figures``: draw
+    the run's pictures into ``run_dir`` when it ends (:func:`plot_run`).
+
+    The run directory is locked for the whole run, pictures included: one writer per run
+    directory.
+    """
+    if not isinstance(config, SimulationConfig) and not resume:
+        config = load_config(config, overrides)
+    elif overrides and isinstance(config, SimulationConfig):
+        raise ConfigError("overrides", overrides, "apply them with load_config(path, overrides)")
+    with rundir.locked(run_dir, create=not resume):
+        summary = engine.run.execute_point(
+            config if isinstance(config, SimulationConfig) else None, run_dir,
+            resume=resume, force=force, ranks=ranks, verbose=verbose,
+        )  # fmt: skip
+        if figures and summary.status in DRAWN:
+            try:
+                plot_run(summary.run_dir)
+            except Exception as exc:  # a picture is never worth a run
+                logger.warning("%s: figures not drawn: %s", summary.run_dir, exc)
+    return summary
+
+
+def analyze(
+    source: str | Path | pd.DataFrame,
+    *,
+    creep_window: tuple[float, float] | None = None,
+    write: bool = True,
+) -> Analysis:
+    """Profiles and the paper's fits of a run directory, a CSV profile table (columns y,
+    phi, vx and optionally vx_err, phi_err, mu, inertial_number) or a DataFrame with those
+    columns. ``creep_window`` (y_min, y_max in d) overrides the creep zone's rule. A run
+    directory gets analysis.json and profiles.csv written into it unless ``write=False``."""
+    if isinstance(source, pd.DataFrame):
+        return analyze_table(source, source="table", creep_window=creep_window)
+    path = Path(source)
+    if path.is_dir():
+        result = analyze_run_dir(path, creep_window=creep_window)
+        if write:
+            result.save(path)
+        return result
+    if path.is_file():
+        table = read_profile_table(path)
+        return analyze_table(table, source=str(path), creep_window=creep_window)
+    raise ConfigError("source", str(path), "no such run directory or CSV file")
+
+
+def load_results(out: str | Path) -> SweepResults:
+    """The stored results of a sweep directory (results.csv, results_combined.csv,
+    relations.csv as DataFrames; each point's analysis with ``.analysis(hash)``)."""
+    return SweepResults.load(out)
+
+
+def load_analysis(run_dir: str | Path) -> Analysis:
+    """The stored analysis of a run directory (:meth:`Analysis.load`)."""
+    return Analysis.load(run_dir)
+
+
+def load_summary(run_dir: str | Path) -> RunSummary:
+    """How a run ended (:meth:`RunSummary.load`)."""
+    return RunSummary.load(run_dir)

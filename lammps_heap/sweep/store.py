@@ -1,0 +1,193 @@
+"""A sweep's store (after signac): one run directory per point, named by its hash.
+
+SWEEP_DIR/points/<hash>/ is the run directory of one point (lammps_heap.rundir) with
+point.json (its axis values, replica, seed and group) beside it; SWEEP_DIR/index.json lists
+every point with its status. What a point's directory holds decides what runs next
+(:func:`plan_jobs`, and again in the task itself, :func:`point_command`).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from lammps_heap import rundir
+from lammps_heap.config import to_toml
+from lammps_heap.errors import ConfigError, spell
+from lammps_heap.sweep.grid import Sweep, SweepPoint
+
+POINTS_DIR = "points"
+INDEX = "index.json"
+POINT_JSON = "point.json"
+CHILD_LOG = "sweep-run.log"  # the run process's stdout and stderr, appended per attempt
+FINISHED_OK = ("done", "arrested", "not_steady")
+
+
+def point_dir(out: Path, point: SweepPoint) -> Path:
+    return Path(out) / POINTS_DIR / point.key
+
+
+def stored(run_dir: Path) -> rundir.Found:
+    """What a point's run directory holds (:func:`rundir.inspect`; checkpoints checked by
+    size: the run process checks their sha256 when it resumes)."""
+    return rundir.inspect(run_dir, verify=False)
+
+
+def stored_status(run_dir: Path) -> str:
+    """A point's status from its run directory: ``running`` (locked by a live process),
+    a finished status from summary.json, ``interrupted`` (stopped or killed after it
+    started: resumable), ``damaged`` (cannot go on without starting over) or ``pending``."""
+    return stored(run_dir).status
+
+
+def prepare_store(sweep: Sweep, out: Path) -> None:
+    """Make every point's directory: point.json (axis values) and, for a point not run
+    yet, its configuration (config.toml, which the engine rewrites with versions). A
+    point that a live process is running is left alone."""
+    for point in sweep.points:
+        path = point_dir(out, point)
+        path.mkdir(parents=True, exist_ok=True)
+        if rundir.is_locked(path):
+            continue
+        doc = {
+            "hash": point.key,
+            "group": point.group,
+            "values": point.values_dict,
+            "replica": point.replica,
+            "seed": point.config.protocol.seed,
+            "sweep": sweep.source,
+        }
+        if rundir.read_json(path / POINT_JSON) != doc:
+            rundir.atomic_write_json(path / POINT_JSON, doc)
+        if not (path / rundir.CONFIG).exists():
+            rundir.atomic_write_text(path / rundir.CONFIG, to_toml(point.config))
+
+
+def write_index(sweep: Sweep, out: Path, status: dict[str, str], notes: dict[str, str]) -> None:
+    """SWEEP_DIR/index.json: every point with its hash, axis values and status."""
+    counts: dict[str, int] = {}
+    for point in sweep.points:
+        counts[status[point.key]] = counts.get(status[point.key], 0) + 1
+    doc = {
+        "sweep": sweep.source,
+        "axes": list(sweep.axes),
+        "replicas": sweep.replicas,
+        "updated": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "counts": counts,
+        "points": [
+            {
+                "hash": p.key,
+                "group": p.group,
+                "index": p.index,
+                "values": p.values_dict,
+                "replica": p.replica,
+                "status": status[p.key],
+                "message": spell(notes.get(p.key, ""), cli=True),
+                "dir": f"{POINTS_DIR}/{p.key}",
+            }
+            for p in sweep.points
+        ],
+    }
+    rundir.atomic_write_json(Path(out) / INDEX, doc)
+
+
+def read_index(out: Path) -> dict[str, Any]:
+    """SWEEP_DIR/index.json; ConfigError when it is missing or damaged."""
+    path = Path(out) / INDEX
+    doc = rundir.read_json(path)
+    if doc is None and path.exists():
+        raise ConfigError("{out|SWEEP_DIR}", str(out), "its index.json is damaged (run the "
+                          "sweep again to rewrite it)")  # fmt: skip
+    if doc is None or not isinstance(doc.get("axes", []), list):
+        raise ConfigError(
+            "{out|SWEEP_DIR}", str(out), "holds no index.json (not a sweep directory)"
+        )
+    return doc
+
+
+@dataclass(frozen=True)
+class Job:
+    """A point to run: ``resume`` continues its checkpoint, else a fresh run (as planned;
+    the task decides again when it starts, from what the directory holds then)."""
+
+    point: SweepPoint
+    run_dir: Path
+    resume: bool
+    retry_failed: bool = False
+
+    def command(self) -> list[str]:
+        return _command(self.run_dir, resume=self.resume, force=self.retry_failed)
+
+
+def _command(run_dir: Path, resume: bool, force: bool, ranks: int = 1) -> list[str]:
+    if resume:
+        argv = ["run", "--resume", str(run_dir)]
+    else:
+        argv = ["run", str(run_dir / rundir.CONFIG), "--out", str(run_dir)]
+        argv += ["--force"] if force else []
+    argv += ["--ranks", str(ranks)] if ranks > 1 else []
+    return [sys.executable, "-m", "lammps_heap", *argv, "--quiet", "--no-figures"]
+
+
+def _killed_with_checkpoint(run_dir: Path) -> bool:
+    """A failed point that was killed or crashed (no LAMMPS error) and holds a checkpoint
+    it can resume from: a retry resumes it rather than start it over."""
+    summary = rundir.read_json(run_dir / rundir.SUMMARY) or {}
+    if summary.get("status") != "failed" or summary.get("lammps_message"):
+        return False
+    if rundir.finished_evidence(run_dir):  # the engine itself ended it: not a kill
+        return False
+    checkpoints, _ = rundir.read_checkpoints(run_dir, verify=False)
+    return any(not cp.problem for cp in checkpoints)
+
+
+def plan_jobs(
+    sweep: Sweep, out: Path, retry_failed: bool, notes: dict[str, str] | None = None
+) -> tuple[list[Job], dict[str, str]]:
+    """Which points to run: finished ones (done/arrested/not_steady) are skipped,
+    interrupted ones resumed, pending ones started; failed and damaged ones only with
+    ``retry_failed``: from their checkpoint when the process was killed, else from
+    scratch. A point a live process holds (``running``) is left alone. Returns the jobs
+    and every point's stored status; ``notes`` gets what was found where it matters."""
+    jobs, status = [], {}
+    for point in sweep.points:
+        path = point_dir(out, point)
+        found = stored(path)
+        status[point.key] = found.status
+        if notes is not None and found.status in ("running", "damaged"):
+            notes[point.key] = found.note
+        if found.status in FINISHED_OK or found.status == "running":
+            continue
+        if found.status in ("failed", "damaged") and not retry_failed:
+            continue
+        resume = found.status == "interrupted" or _killed_with_checkpoint(path)
+        jobs.append(Job(point, path, resume=resume, retry_failed=retry_failed))
+    return jobs, status
+
+
+def point_command(run_dir: Path, retry_failed: bool, ranks: int = 1) -> list[str] | None:
+    """The run command for a point, decided from what its directory holds now (in the
+    task, so that a task rescheduled after its worker died resumes what the first attempt
+    checkpointed): None when there is nothing to run."""
+    found = rundir.inspect(run_dir, check_lock=False, verify=False)
+    if found.status in FINISHED_OK or found.status == "running":
+        return None
+    if found.status in ("failed", "damaged"):
+        if not retry_failed:
+            return None
+        if _killed_with_checkpoint(run_dir):
+            return _command(run_dir, resume=True, force=False, ranks=ranks)
+        return _command(run_dir, resume=False, force=True, ranks=ranks)
+    return _command(run_dir, resume=found.status == "interrupted", force=False, ranks=ranks)
+
+
+def retry_from_checkpoint(run_dir: Path) -> None:
+    """A killed point retried from its checkpoint: its failure summary is kept as
+    summary.failed.json (``run --resume`` refuses a directory whose summary is final)."""
+    with rundir.locked(run_dir, create=False):
+        if _killed_with_checkpoint(run_dir):
+            os.replace(run_dir / rundir.SUMMARY, run_dir / "summary.failed.json")
