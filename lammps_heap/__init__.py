@@ -22,7 +22,7 @@ import os
 import sys
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from lammps_heap._version import __version__
 
 # The public API: name -> the module that defines it, imported when first used (so that
 # asking for load_config imports neither matplotlib nor Dask).

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
-from lammps_heap import __version__
+from lammps_heap._version import __version__
 from lammps_heap.errors import ConfigError, DeckError, LammpsHeapError, RunDirError, RunError
 
 

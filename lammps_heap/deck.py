@@ -19,7 +19,7 @@ from pathlib import Path
 import jinja2
 from markupsafe import Markup
 
-import lammps_heap
+from lammps_heap._version import __version__
 from lammps_heap.config import contact
 from lammps_heap.config.settings import (
     NEIGHBOR_SKIN,
@@ -184,7 +184,7 @@ def render_deck(config: SimulationConfig) -> str:
     template = environment().get_template(HEAP_TEMPLATE)
     try:
         text = template.render(
-            version=Markup(lammps_heap.__version__),
+            version=Markup(__version__),
             material=config.material,
             grains=config.grains,
             geometry=config.geometry,

@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-import lammps_heap
 from lammps_heap import rundir
+from lammps_heap._version import __version__
 from lammps_heap.config import SimulationConfig, load_config, to_toml
 from lammps_heap.deck import environment, render_deck, split_stages
 from lammps_heap.engine.bed import BedCoverage, bed_coverage
@@ -489,7 +489,7 @@ class HeapRun:
             "status": status,
             "message": message,
             "lammps_message": lammps_message,
-            "lammps_heap_version": lammps_heap.__version__,
+            "lammps_heap_version": __version__,
             "lammps_version": _lammps_version(),
             "seed": pr.seed,
             "steps": {
@@ -555,7 +555,7 @@ def prepare_run_dir(
     for path in run_dir.glob("checkpoint.*"):  # checkpoints, records, damaged ones set aside
         path.unlink()
     header = {
-        "lammps_heap": lammps_heap.__version__,
+        "lammps_heap": __version__,
         "lammps": _lammps_version(),
         "seed": config.protocol.seed,
         "python": sys.version.split()[0],
