@@ -166,19 +166,28 @@ if TYPE_CHECKING:  # pragma: no cover - the names the lazy loader gives
     )
 
 
+# The subpackages and modules, imported on first use too (``lh.plots.plot_run``).
+_SUBMODULES = (
+    "analysis", "api", "cli", "config", "crosscheck", "deck", "engine", "errors", "outputs",
+    "plots", "rundir", "session", "sweep",
+)  # fmt: skip
+
+
 def __getattr__(name: str) -> Any:
+    import importlib
+
+    if name in _SUBMODULES:
+        return importlib.import_module(f"lammps_heap.{name}")
     module = _API.get(name)
     if module is None:
         raise AttributeError(f"module 'lammps_heap' has no attribute {name!r}")
-    import importlib
-
     value = getattr(importlib.import_module(module), name)
     globals()[name] = value
     return value
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *_API])
+    return sorted({*globals(), *_API, *_SUBMODULES})
 
 
 def _starting_command_line() -> bool:

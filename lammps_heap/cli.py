@@ -357,7 +357,7 @@ class _Stderr(logging.StreamHandler):
         super().__init__()
         self.setFormatter(logging.Formatter("lammps-heap: %(message)s"))
 
-    @property  # type: ignore[override]
+    @property
     def stream(self):
         return sys.stderr
 

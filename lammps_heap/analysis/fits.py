@@ -443,6 +443,7 @@ def fit_mu_of_i(
     )  # fmt: skip
     if result.ok:
         c = result.covariance
+        assert c is not None  # an ok fit has its covariance
         dmu = result.params.pop("dmu")
         mu_s = result["mu_s"]
         result.params["mu_2"] = Estimate(

@@ -78,12 +78,14 @@ class Material:
     """Contact law and friction (Camenen & Richard, Sec. 2).
 
     k_n: normal spring constant, mg/d (paper: 5.6e6).
-    kt_over_kn: k_t / k_n (paper: 2/7, Schafer, Dippel & Wolf 1996).
-    restitution: normal restitution e, sets the normal damping per pair (paper: 0.88).
-    mu_g: grain-grain (and grain-bed) Coulomb friction (paper: 0.3).
-    mu_w: grain-sidewall Coulomb friction (paper: 0.3, 0.6, 1; default 0.6 as in Fig. 5).
-    mass_model: ``equal_mass`` (every grain has mass m, the paper's wording) or
-        ``constant_density`` (rho_s fixed; a grain of diameter d has mass m).
+    kt_over_kn: tangential spring k_t / k_n (paper: 2/7, Schafer, Dippel & Wolf 1996).
+    restitution: normal restitution e, in (0, 1]; sets the normal damping pair by pair
+        (paper: 0.88).
+    mu_g: grain-grain (and grain-bed) Coulomb friction, >= 0 (paper: 0.3 in Figs. 2-5,
+        varied at mu_w = 1 in Fig. 4b).
+    mu_w: grain-sidewall Coulomb friction, >= 0 (paper: 0.3, 0.6, 1; Fig. 5 uses 0.6).
+    mass_model: ``equal_mass`` (every grain has mass m, the paper's "with mass m") or
+        ``constant_density`` (rho_s = 6m/(pi d^3): a grain of diameter D has mass D^3 m).
     mu_floor: friction of the flat floor that the bed is glued on and that stays under
         it (paper: "the wall and the glued grains form the bumpy bottom"); default mu_g.
         It touches a mobile grain only where the bed leaves a hole wider than that grain.
@@ -171,9 +173,12 @@ class Material:
 class Grains:
     """The grains: how many and how big.
 
-    count: number of grains, bed included (default 1000; or give ``pile_height`` instead,
-        in d, converted with a settled disc fraction of 0.85).
-    d_min, d_max: diameters are uniform in [d_min, d_max], in d (paper: 0.8, 1.2).
+    count: number of grains, bed included; at least 2 ceil(L / d_min), a bed row of the
+        smallest grains and as many on it (paper: not given).
+    pile_height: instead of ``count``: the settled pile height in d; count = H L phi /
+        <pi D^2/4> with a disc fraction phi = 0.85 (measured in settled piles).
+    d_min, d_max: diameters uniform in [d_min, d_max], 0 < d_min <= d_max, in d (paper:
+        0.8d to 1.2d).
     """
 
     count: int = DEFAULT_GRAIN_COUNT
@@ -207,9 +212,9 @@ class Grains:
 class Geometry:
     """The cell: periodic along the flow x, sidewalls at z = +-gap/2.
 
-    length: periodic length along x, in d (paper: 25).
-    gap: distance between the sidewalls, in d. The paper's 1.1d cannot hold its 1.2d
-        grains; the default is 1.1 d_max (1.32d). Must exceed d_max.
+    length: periodic length along the flow x, in d (paper: 25d).
+    gap: distance between the sidewalls (z), in d; must exceed d_max. The paper's "width
+        1.1d" cannot hold its 1.2d grains; the default is 1.1 d_max (1.32d).
     """
 
     length: float = 25.0
@@ -225,25 +230,29 @@ class Protocol:
     """Preparation and run lengths (Camenen & Richard, Sec. 2; shared/notes/physics.md).
 
     timestep: velocity-Verlet step, sqrt(d/g) (paper: 7e-5).
-    theta: tilt of gravity from the bed normal, degrees, in (0, 90).
-    seed: random seed for diameters and initial velocities (a positive integer).
-    initial_speed: rms of each velocity component given to the square array, sqrt(gd);
+    theta: tilt of gravity from the bed normal, degrees, in (0, 90); g = (sin theta,
+        -cos theta, 0).
+    seed: random seed (diameters, initial velocities), in [1, 2^31).
+    initial_speed: rms of each component of the initial random velocities, sqrt(gd);
         must be > 0: grains without out-of-plane velocity stay in the mid-plane and never
         load the sidewalls.
-    lattice_spacing: spacing of the initial square array, in d (default 1.05 d_max).
+    lattice_spacing: minimum spacing of the initial square array, in d (> d_max; default
+        1.05 d_max); the actual spacing fits a whole number of columns in the length.
     settle_steps: steps under vertical gravity on a flat floor before gluing the bed.
     bed_tolerance: a grain whose lowest point is within this distance of the floor after
-        settling is glued into the bed, in d.
-    transient_steps: steps after the tilt before averaging starts.
-    average_steps: steps of the averaging window.
-    sample_every: steps between samples of the profiles (ave/chunk Nevery).
-    block_steps: steps per written profile block (ave/chunk Nfreq); the averaging window is
-        a whole number of blocks, which later give the error bars.
-    thermo_every: steps between thermo lines and time-series samples.
-    restart_every: steps between restart files (0: only at the end).
-    pretilt_theta, pretilt_steps: preparation from a flowing state: after the bed is glued,
-        tilt to pretilt_theta (degrees) for pretilt_steps, then to theta (0 steps: tilt
-        from rest, the paper's protocol).
+        settling joins the bed, in d; must be below d_min (more glues grains lying on
+        other grains, and a large value every grain).
+    transient_steps: steps after the tilt before averaging may start.
+    average_steps: length of the averaging window, steps.
+    sample_every: steps between profile samples (ave/chunk Nevery).
+    block_steps: steps per written profile block (ave/chunk Nfreq: the mean of
+        block_steps / sample_every samples); the averaging window is a whole number of
+        blocks, which give the error bars.
+    thermo_every: steps between thermo lines, time-series samples and the engine's checks.
+    restart_every: steps between checkpoints (0: none but at the end).
+    pretilt_theta, pretilt_steps: preparation from a flowing state: after the glue, tilt
+        to pretilt_theta degrees for pretilt_steps (a multiple of block_steps), then to
+        theta (stage ``pretilt``; 0 steps: tilted from rest, the paper's protocol).
     """
 
     timestep: float = 7e-5
@@ -334,7 +343,7 @@ class Output:
 
     bin_width: thickness of the profile bins along y, in d.
     dump_every: steps between per-grain snapshots from the tilt on (0: none); the exact
-        disc-area solid fraction and coarse graining are built from them.
+        disc-area solid fraction and the displacement velocity are built from them.
     """
 
     bin_width: float = 0.5
@@ -354,22 +363,25 @@ class Steady:
     """How ``lammps-heap run`` decides that the flow is steady (a deck run by ``lmp -in``
     always uses the fixed protocol: transient_steps, then average_steps).
 
-    mode: ``detect`` (equilibration detection on the monitored series, see
-        lammps_heap.engine.steady) or ``fixed`` (average after exactly transient_steps).
+    mode: ``detect`` (watch the flow and start averaging where it is stationary:
+        equilibration detection on the monitored series, lammps_heap.engine.steady) or
+        ``fixed`` (average after exactly transient_steps, as ``lmp -in`` does).
     max_transient_steps: in ``detect`` mode, give up with status ``not_steady`` when the
         flow is not stationary this many steps after the tilt.
     min_effective_samples: uncorrelated samples each monitored series needs after its
         detected start.
-    arrested_speed: a stationary flow whose rms grain speed is below this, in sqrt(gd), has
-        stopped: status ``arrested``.
-    arrested_drift: a pile whose mean drift along the flow, U = <flow rate> L / M_mobile
-        over the last samples, is below this, in sqrt(gd), has stopped too: grains that
-        rock in place keep an rms speed but carry no flow.
+    arrested_speed: rms grain speed, sqrt(gd), below which the pile has stopped: status
+        ``arrested``.
+    arrested_drift: mean drift along the flow U = <flow rate> L / M_mobile, sqrt(gd),
+        below which the pile has stopped, whatever its rms speed (grains that rock in
+        place keep an rms speed but carry no flow).
     target_rel_error: stop averaging once the relative standard errors of phi0, h and
-        lambda are all at or below this (0: off, always average protocol.average_steps,
-        which is then the longest window); checked at block boundaries from
-        min_average_steps on, each time the window has grown by a tenth.
-    min_average_steps: the shortest averaging window when target_rel_error is on.
+        lambda are all at or below this (0: off, always protocol.average_steps, which is
+        then the longest window); checked from min_average_steps on, each time the window
+        has grown by a tenth; run.log has a line per check, summary.json
+        ``steps.stopped_at_target_precision``.
+    min_average_steps: the shortest averaging window when target_rel_error is on (a
+        multiple of block_steps, at most average_steps).
     """
 
     mode: str = "detect"
@@ -608,6 +620,45 @@ SECTIONS: dict[str, type] = {
 }
 # Keys accepted in a file but resolved away before the dataclasses are built.
 ALTERNATIVE_KEYS = {("grains", "pile_height")}
+# Defaults that follow other settings (config_from_dict computes them), in words.
+DERIVED_DEFAULTS = {
+    ("geometry", "gap"): f"{GAP_OVER_D_MAX:g} d_max",
+    ("material", "mu_floor"): "mu_g",
+    ("protocol", "lattice_spacing"): f"{LATTICE_OVER_D_MAX:g} d_max",
+    ("grains", "pile_height"): "(unset)",
+}
+
+
+def setting_docs(section: str) -> dict[str, str]:
+    """The meaning of each setting of a section, from its dataclass's docstring (lines
+    ``name: text`` or ``a, b: text``, continued by deeper-indented lines): the text the
+    documentation's configuration tables show."""
+    import inspect
+
+    doc = inspect.getdoc(SECTIONS[section]) or ""
+    out: dict[str, str] = {}
+    names: list[str] = []
+    for line in doc.splitlines():
+        head, sep, text = line.partition(": ")
+        keys = [k.strip() for k in head.split(",")]
+        if sep and not line.startswith(" ") and all(k.isidentifier() for k in keys):
+            names = keys
+            for k in names:
+                out[k] = text.strip()
+        elif names and line.startswith(" "):
+            for k in names:
+                out[k] += " " + line.strip()
+        else:
+            names = []
+    return out
+
+
+def setting_default(section: str, name: str) -> str:
+    """A setting's default as the documentation shows it."""
+    if (section, name) in DERIVED_DEFAULTS:
+        return DERIVED_DEFAULTS[(section, name)]
+    value = next(f.default for f in fields(SECTIONS[section]) if f.name == name)
+    return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def _field_types(cls: type) -> dict[str, Any]:
@@ -654,7 +705,7 @@ def _check_keys(data: dict[str, Any]) -> None:
         known += [k for s, k in ALTERNATIVE_KEYS if s == section]
         for key in table:
             if key not in known:
-                hint = did_you_mean(key, known, lambda k, s=section: f"{s}.{k}")
+                hint = did_you_mean(key, known, f"{section}.".__add__)
                 raise ConfigError(f"{section}.{key}", table[key], "unknown setting" + hint)
 
 

@@ -507,10 +507,10 @@ class Packing:
                 frozen = row == 0 and col in (1, columns - 2)
                 room = half_gap - d / 2
                 z = 0.0 if frozen else float(rng.uniform(-0.9, 0.9) * room)
-                v = (0.0, 0.0, 0.0) if frozen else tuple(rng.normal(0, pr.initial_speed, 3))
+                vx, vy, vz = (0.0, 0.0, 0.0) if frozen else rng.normal(0, pr.initial_speed, 3)
                 grains.append(
                     Grain((x, y, z), d, contact.grain_mass(d, self.mass_model),
-                          tuple(float(c) for c in v), frozen=frozen)
+                          (float(vx), float(vy), float(vz)), frozen=frozen)
                 )  # fmt: skip
         walls = (
             Wall("sidewalls", "zplane", -half_gap, half_gap),
@@ -557,7 +557,7 @@ class Packing:
         k_n, m = config.material.k_n, scene.masses[mobile].min()
         tol_v = 2 * TOL_PACK_X * math.sqrt(k_n / (m / 2))  # omega_c of the lightest pair
         tol_f = 2 * TOL_PACK_X * k_n
-        p, q = names
+        p, q = names[0], names[1]
         return [
             (f"max |x_{p} - x_{q}|, d", float(np.abs(a.x - b.x).max()), TOL_PACK_X),
             (f"max |v_{p} - v_{q}|, sqrt(gd)", float(np.abs(a.v - b.v).max()), tol_v),

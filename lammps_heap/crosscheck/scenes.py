@@ -11,6 +11,7 @@ returns a :class:`Trajectory`.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -136,7 +137,8 @@ def run_lammps(
     ``tangential_damping`` and ``freeze_bed`` exist only to show that a wrong deck fails
     the cross-check: leave them at their defaults for the deck the heap runs use.
     """
-    macros = environment().get_template(TEMPLATE).make_module({"material": config.material})
+    module = environment().get_template(TEMPLATE).make_module({"material": config.material})
+    macros: Any = module  # its attributes are the template's macros
     deck = str(macros.scene(scene, xt=tangential_damping, freeze_bed=freeze_bed))
     step = str(macros.advance(1))
     n = len(scene.grains)
@@ -191,12 +193,12 @@ def run_reference(
         g = np.asarray(scene.gravity, dtype=float)
         gravity = tuple(g / np.linalg.norm(g))
     spheres = Spheres(
-        x=[g.position for g in scene.grains],
-        v=[g.velocity for g in scene.grains],
-        omega=[g.omega for g in scene.grains],
+        x=np.array([g.position for g in scene.grains]),
+        v=np.array([g.velocity for g in scene.grains]),
+        omega=np.array([g.omega for g in scene.grains]),
         diameter=scene.diameters,
         mass=scene.masses,
-        frozen=[g.frozen for g in scene.grains],
+        frozen=np.array([g.frozen for g in scene.grains]),
         law=Law(*(as_written(c) for c in (m.k_n, m.k_t, m.restitution, m.mu_g))),
         planes=tuple(planes),
         gravity=gravity,

@@ -26,6 +26,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -107,7 +108,8 @@ class HeapRun:
         self.config = config
         self.run_dir = Path(run_dir).resolve()
         self.reporters = reporters if reporters is not None else []
-        self.templates = environment().get_template("engine.lmp.j2").module
+        # the template's macros (a jinja2 TemplateModule: its attributes are the macros)
+        self.templates: Any = environment().get_template("engine.lmp.j2").module
         self.stop = StopRequest()
         self.lmp: Lammps | None = None
         self.rank = 0

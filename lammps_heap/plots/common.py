@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+from matplotlib.figure import Figure, SubFigure
 
 MU_G, MU_W = "material.mu_g", "material.mu_w"
 LABELS = {
@@ -92,9 +92,10 @@ def label_inset(inset: Axes, xlabel: str, ylabel: str) -> None:
     inset.tick_params(labelsize="x-small")
 
 
-def save(fig: Figure, folder: Path, name: str, dpi: int = 150) -> list[Path]:
+def save(fig: Figure | SubFigure, folder: Path, name: str, dpi: int = 150) -> list[Path]:
     """Write ``folder/name.png`` and ``folder/name.pdf``; returns both paths."""
     paths = [folder / f"{name}.png", folder / f"{name}.pdf"]
-    fig.savefig(paths[0], dpi=dpi)
-    fig.savefig(paths[1])
+    root = fig if isinstance(fig, Figure) else fig.figure
+    root.savefig(paths[0], dpi=dpi)
+    root.savefig(paths[1])
     return paths

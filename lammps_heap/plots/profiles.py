@@ -193,7 +193,7 @@ def dense_flow_points(s: ProfileSeries) -> pd.DataFrame | None:
     if phi0 is None or y0 is None or not {"mu", "inertial_number"} <= set(t.columns):
         return None
     window = s.analysis.creep.window
-    mask = fits.dense_flow_mask(t["y"], t[s.phi_column], phi0, tuple(window) if window else None)
+    mask = fits.dense_flow_mask(t["y"], t[s.phi_column], phi0, window)
     mask &= (t["y"] <= y0).to_numpy() & (t["inertial_number"] > 0).to_numpy()
     return t[mask]
 

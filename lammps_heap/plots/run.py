@@ -163,7 +163,6 @@ def plot_snapshot(
     diameter, coloured by V_x on a log scale spanning ``decades`` below the fastest
     grain (slower or backwards: grey); the bed (atom type 2) black; the free surface
     ``y_surface`` dashed. ``frame`` is one snapshot (columns x, y, radius, vx, type)."""
-    ax = new_axes(ax, (7, 7))
     x = np.mod(frame["x"].to_numpy(float), length)
     y = frame["y"].to_numpy(float)
     diameter = 2 * frame["radius"].to_numpy(float)
@@ -173,9 +172,12 @@ def plot_snapshot(
     left, right = x < diameter / 2, x > length - diameter / 2
     x = np.concatenate([x, x[left] + length, x[right] - length])
     y, diameter, vx, bed = (np.concatenate([a, a[left], a[right]]) for a in (y, diameter, vx, bed))
+    top = float((y + diameter / 2).max()) if len(y) else 1.0
+    ax = new_axes(ax, (8.0, max(3.0, 6.0 * (top + 1.0) / length + 1.2)))
     fastest = float(vx[~bed].max()) if (~bed).any() else 0.0
     vmax = fastest if fastest > 0 else 1.0
-    norm = LogNorm(vmin=vmax * 10.0**-decades, vmax=vmax)
+    vmin = vmax * 10.0**-decades
+    norm = LogNorm(vmin=vmin, vmax=vmax)
     cmap = _cmap()
     moving = ~bed
     discs = EllipseCollection(
@@ -183,7 +185,7 @@ def plot_snapshot(
         offsets=np.column_stack([x[moving], y[moving]]), offset_transform=ax.transData,
         cmap=cmap, norm=norm, edgecolors="none",
     )  # fmt: skip
-    discs.set_array(np.where(vx[moving] > 0, vx[moving], norm.vmin * 0.5))
+    discs.set_array(np.where(vx[moving] > 0, vx[moving], vmin * 0.5))
     ax.add_collection(discs)
     if bed.any():
         ax.add_collection(EllipseCollection(
@@ -191,7 +193,6 @@ def plot_snapshot(
             offsets=np.column_stack([x[bed], y[bed]]), offset_transform=ax.transData,
             facecolors="k", edgecolors="none",
         ))  # fmt: skip
-    top = float((y + diameter / 2).max()) if len(y) else 1.0
     if y_surface is not None and math.isfinite(y_surface):
         ax.axhline(y_surface, color="tab:red", ls="--", lw=1, label="free surface $y_0$")
         ax.legend(loc="upper right", fontsize="small", frameon=True)
@@ -208,9 +209,7 @@ def plot_snapshot(
 def _cmap():
     from matplotlib import colormaps
 
-    cmap = colormaps["plasma"].copy()
-    cmap.set_under("0.75")
-    return cmap
+    return colormaps["plasma"].with_extremes(under="0.75")
 
 
 # ---------------------------------------------------------------------- from a run dir
@@ -270,13 +269,13 @@ def plot_run(run_dir: str | Path) -> RunFigures:
     analysis = _analysis(run_dir, notes)
     if analysis is not None:
         axes = plot_run_profiles(analysis, notes=notes, label=label)
-        written += save(axes[0].figure, run_dir, "profiles")  # type: ignore[arg-type]
+        written += save(axes[0].figure, run_dir, "profiles")
     monitor, _ = rundir.read_monitor(run_dir / rundir.MONITOR)
     if monitor:
         steady = rundir.read_json(run_dir / rundir.STEADY) or {}
         start = steady.get("start_step") if steady.get("status") == "steady" else None
         axes = plot_time_series(pd.DataFrame(monitor), summary, steady_start=start)
-        written += save(axes[0].figure, run_dir, "time_series")  # type: ignore[arg-type]
+        written += save(axes[0].figure, run_dir, "time_series")
     else:
         note(notes, "time series: no monitor.csv")
     snapshot = last_snapshot(run_dir)
@@ -292,7 +291,7 @@ def plot_run(run_dir: str | Path) -> RunFigures:
         y0 = analysis.value("y0") if analysis is not None else None
         ax = plot_snapshot(frame, length, y_surface=y0)
         ax.set_title(f"step {step}", fontsize="medium")
-        written += save(ax.figure, run_dir, "snapshot")  # type: ignore[arg-type]
+        written += save(ax.figure, run_dir, "snapshot")
     for text in notes:
         logger.info("%s: figure note: %s", run_dir, text)
     return RunFigures(tuple(written), tuple(notes))

@@ -16,7 +16,7 @@ import hashlib
 from collections.abc import Iterator
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 from lammps_heap.deck import STAGES
 from lammps_heap.outputs import split_blocks
@@ -93,14 +93,14 @@ class Progress:
     @classmethod
     def from_record(cls, record: dict[str, Any]) -> Progress:
         """The progress saved in a checkpoint record; ValueError when it is not one."""
-        types = {
+        types: dict[str, type | tuple[type, ...]] = {
             "stage": str, "stage_done": bool, "stage_start": int, "step": int,
             "tilt_step": (int, type(None)), "window_start": (int, type(None)),
             "window_end": (int, type(None)),
             "steady": (dict, type(None)), "outcome": (str, type(None)),
             "bed": (dict, type(None)),
         }  # fmt: skip
-        values = {}
+        values: dict[str, Any] = {}
         for f in fields(cls):
             if f.name not in record:
                 if f.name in ("stage", "step"):
@@ -215,14 +215,15 @@ def read_checkpoints(run_dir: Path, verify: bool = True) -> tuple[list[Checkpoin
                 problem = "is damaged (its sha256 differs from its record's)"
         found.append(Checkpoint(step, path, record, problem))
     if state is not None:
-        step = state.get("checkpoint")
-        problem = _record_problem(state, step) if _is_int(step) else f"names checkpoint {step!r}"
-        if problem:
+        named = state.get("checkpoint")
+        if not _is_int(named):
+            notes.append(f"state.json names checkpoint {named!r}")
+        elif problem := _record_problem(state, named):
             notes.append(f"state.json {problem}")
-        elif not checkpoint_path(run_dir, step).exists():
-            notes.append(f"state.json names checkpoint.{step}.restart, which is missing")
+        elif not checkpoint_path(run_dir, named).exists():
+            notes.append(f"state.json names checkpoint.{named}.restart, which is missing")
     return found, notes
 
 
-def _is_int(value: object) -> bool:
+def _is_int(value: object) -> TypeGuard[int]:
     return isinstance(value, int) and not isinstance(value, bool)

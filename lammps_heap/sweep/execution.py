@@ -17,6 +17,8 @@ import sys
 import threading
 import time
 import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -286,6 +288,25 @@ def check_scheduler_address(address: str) -> None:
         raise ConfigError("{scheduler|--scheduler}", address, "its port must lie in [1, 65535]")
 
 
+@contextmanager
+def _caller_script_hidden() -> Iterator[None]:
+    """While a LocalCluster's worker processes start (and may restart), hide the calling
+    script from multiprocessing: its spawned processes import the parent's ``__main__``
+    file again, which would run a script that calls run_sweep (a notebook, the command
+    line, or a script under ``if __name__ == "__main__"`` are not affected) once more in
+    every worker."""
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if main is None or getattr(main, "__spec__", None) is not None or path is None:
+        yield
+        return
+    del main.__file__
+    try:
+        yield
+    finally:
+        main.__file__ = path
+
+
 def _start_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
     """A Dask client: to ``scheduler`` when given, else to a LocalCluster of ``workers``
     single-threaded worker processes (whose SIGINT is ignored: Ctrl-C is handled here)."""
@@ -367,7 +388,13 @@ def execute_jobs(
     waits for them, and closes the cluster; every point stays resumable."""
     status, notes = dict(status), dict(notes or {})
     sweep_id = uuid.uuid4().hex
-    client, cluster = _start_client(min(workers, len(jobs)), scheduler)
+    hidden = _caller_script_hidden()
+    hidden.__enter__()
+    try:
+        client, cluster = _start_client(min(workers, len(jobs)), scheduler)
+    except BaseException:
+        hidden.__exit__(None, None, None)
+        raise
     progress = _Progress(len(jobs), verbose)
     futures: dict[Any, Job] = {}
     lost: set[str] = set()  # points whose task died with its workers: the directory says
@@ -420,6 +447,7 @@ def execute_jobs(
     finally:
         progress.close()
         _close(client, cluster)
+        hidden.__exit__(None, None, None)
     for job in jobs:  # the run directories are the truth once the tasks are over
         key = job.point.key
         if status[key] in ("queued", "running", "not_started") or interrupted or key in lost:

@@ -186,7 +186,7 @@ def _profile_figures(
     # Solid fraction with l_nu vs tan(theta) inset.
     ax = plot_solid_fraction(series, notes=notes)
     ax.set_title(title, fontsize="medium")
-    inset = ax.inset_axes([0.14, 0.12, 0.4, 0.4])  # below the surface, left of the bulk
+    inset = ax.inset_axes((0.14, 0.12, 0.4, 0.4))  # below the surface, left of the bulk
     plot_l_nu_vs_tan_theta(results, params, ax=inset, notes=notes, title=title)
     label_inset(inset, LABELS["tan"], LABELS["l_nu"])
     written += save(ax.figure, folder, f"solid_fraction{tag}")
@@ -194,7 +194,7 @@ def _profile_figures(
     ax = plot_velocity(series, notes=notes)
     ax.set_title(title, fontsize="medium")
     ax.legend(loc="lower right", fontsize="small", frameon=False)
-    inset = ax.inset_axes([0.08, 0.55, 0.35, 0.4])
+    inset = ax.inset_axes((0.08, 0.55, 0.35, 0.4))
     plot_velocity(series, ax=inset, log=False)
     label_inset(inset, LABELS["vx"], LABELS["y"])
     written += save(ax.figure, folder, f"velocity{tag}")

@@ -1,0 +1,214 @@
+"""The Python API (issue 11): result objects, messages for Python callers, the run's
+pictures, the README's Python section and examples/python_api.py, run as a user would."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+import lammps_heap as lh
+from lammps_heap import cli, rundir
+from lammps_heap import sweep as sw
+from lammps_heap.engine.reporters import ProgressBar, default_reporters
+from lammps_heap.errors import ConfigError, RunDirError
+
+from .conftest import TINY
+
+ROOT = Path(__file__).resolve().parents[1]
+STORES = sorted((ROOT / "validation" / "store").glob("*/points/*/summary.json"))
+
+
+def test_the_package_exports_the_api_without_importing_it_all():
+    code = (
+        "import sys, lammps_heap as lh\n"
+        "c = lh.load_config(None, {'protocol.theta': 40})\n"
+        "assert c.protocol.theta == 40.0, c.protocol.theta\n"
+        "assert not {'matplotlib', 'dask', 'MDAnalysis'} & set(sys.modules), sys.modules\n"
+        "print(sorted(set(lh.__all__) - set(dir(lh))))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout  # fmt: skip
+    assert out.strip() == "[]"
+    for name in lh.__all__:
+        assert getattr(lh, name) is not None, name
+    with pytest.raises(AttributeError):
+        lh.no_such_name  # noqa: B018
+
+
+def test_overrides_are_one_mechanism_for_texts_and_mappings():
+    as_text = lh.load_config(TINY, ["protocol.theta=40", "material.mu_w=1"])
+    as_mapping = lh.load_config(TINY, {"protocol.theta": 40, "material.mu_w": 1})
+    assert as_text == as_mapping
+    # a setting replaces its alternative from the file; both in one set are refused
+    assert lh.load_config(None, {"grains.pile_height": 20}).grains.count != 1000
+    with pytest.raises(ConfigError, match="not both"):
+        lh.load_config(None, {"grains.count": 100, "grains.pile_height": 10})
+    with pytest.raises(ConfigError, match=r"did you mean protocol\.theta"):
+        lh.load_config(None, {"protocol.theat": 30})
+    sweep = lh.load_sweep(ROOT / "examples" / "sweep-quick.toml", {"grains.count": 80})
+    assert {p.config.grains.count for p in sweep.points} == {80}
+
+
+def test_verbose_draws_bars_without_a_terminal(tmp_path):
+    assert ProgressBar in [type(r) for r in default_reporters(tmp_path, verbose=True)]
+    assert ProgressBar not in [type(r) for r in default_reporters(tmp_path, verbose=False)]
+
+
+# ------------------------------------------------------------------------- one run
+@pytest.fixture(scope="module")
+def run(tmp_path_factory) -> tuple[Path, lh.RunSummary]:
+    out = tmp_path_factory.mktemp("api") / "run"
+    summary = lh.run_point(TINY, out, verbose=False)
+    return out, summary
+
+
+@pytest.mark.lammps
+def test_run_point_returns_a_typed_summary(run):
+    out, summary = run
+    assert isinstance(summary, lh.RunSummary)
+    assert summary.status == "done" and summary.ok and summary.exit_status == 0
+    assert summary.run_dir == out.resolve()
+    assert summary.averaging_window is not None
+    lo, hi = summary.averaging_window
+    assert hi - lo == 10_000 and summary.steps.final >= hi
+    assert summary.timings.steps_per_s > 0 and "settle" in summary.timings.stages
+    assert summary.outputs["profiles"] == summary.run_dir / "profiles.dat"
+    assert summary.steady is not None and summary.steady.status == "steady"
+    # the summary.json document, and mapping access for code written against it
+    assert summary.to_dict() == json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "done" and summary["steps"]["final"] == summary.steps.final
+    assert lh.RunSummary.load(out) == summary
+
+
+@pytest.mark.lammps
+def test_run_draws_its_pictures_and_plot_run_dir_redraws_them(run, capsys):
+    out, _ = run
+    names = sorted(p.name for p in out.glob("*.p[nd][gf]"))
+    assert names == sorted(lh.plots.FIGURE_FILES)
+    for name in names:
+        (out / name).unlink()
+    assert cli.main(["plot", str(out)]) == 0
+    printed = capsys.readouterr().out.split()
+    assert sorted(Path(p).name for p in printed) == sorted(lh.plots.FIGURE_FILES)
+    for name in lh.plots.FIGURE_FILES:
+        assert (out / name).stat().st_size > 5000, name
+
+
+@pytest.mark.lammps
+def test_an_analysis_is_a_result_object_that_reads_back_as_written(run):
+    out, _ = run
+    result = lh.analyze(out)
+    assert isinstance(result, lh.Analysis)
+    phi0 = result.estimate("phi0")
+    assert isinstance(phi0, lh.Estimate) and 0.7 < phi0.value < 0.95 and phi0.stderr > 0
+    assert result.value("h") == pytest.approx(2 * result.value("l_nu"))
+    assert result.estimate("lambda") is None and "creep" in result.reason("lambda")
+    assert isinstance(result.profiles, pd.DataFrame) and "phi_disc_err" in result.profiles
+    back = lh.Analysis.load(out)
+    assert back.to_dict() == result.to_dict()
+    assert repr(back.estimates) == repr(result.estimates)  # NaN errors: compared as written
+    assert list(back.profiles.columns) == list(result.profiles.columns)
+    table = lh.analyze(result.profiles.rename(columns={"phi_disc": "phi"}))
+    assert table.value("phi0") == pytest.approx(phi0.value, rel=0.05)
+
+
+@pytest.mark.lammps
+def test_messages_to_python_callers_name_arguments_not_flags(run, capsys):
+    out, _ = run
+    with pytest.raises(ConfigError) as python:
+        lh.run_point(TINY, out)
+    assert "force=True" in str(python.value) and "--" not in str(python.value)
+    assert python.value.key == "run_dir"
+    assert cli.main(["run", str(TINY), "--out", str(out)]) == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert line.startswith("lammps-heap: error: --out = ") and "--force" in line
+    damaged = out.parent / "damaged"
+    shutil.copytree(out, damaged)
+    (damaged / "summary.json").write_text('{"status": "do')
+    with pytest.raises(RunDirError) as info:
+        lh.run_point(None, damaged, resume=True)
+    assert "force=True" in str(info.value) and "--force" not in str(info.value)
+
+
+# ------------------------------------------------------------------------- stores by main
+@pytest.mark.skipif(not STORES, reason="no validation store in this checkout")
+@pytest.mark.parametrize("summary", STORES, ids=[p.parent.name for p in STORES])
+def test_run_directories_written_before_are_read(summary, tmp_path):
+    point = summary.parent
+    if not (point / "analysis.json").exists():
+        pytest.skip("not analysed yet")
+    stored = json.loads((point / "analysis.json").read_text())
+    result = lh.Analysis.load(point)
+    assert result.to_dict() == json.loads(json.dumps(stored))
+    assert lh.RunSummary.load(point).status in rundir.FINISHED
+    copy = tmp_path / point.name
+    shutil.copytree(point, copy)
+    figures = lh.plot_run(copy)
+    assert {p.name for p in figures.files} == {
+        f"{n}.{e}" for n in ("profiles", "time_series") for e in ("png", "pdf")
+    }
+    assert any("snapshot" in n for n in figures.notes)
+
+
+@pytest.mark.skipif(not STORES, reason="no validation store in this checkout")
+def test_a_sweep_store_written_before_is_read(tmp_path):
+    # validation/store/* were written by earlier versions (their points' hashes predate
+    # settings added since, so a sweep file names other points now): their index, every
+    # point's status and analysis are read as they are.
+    for store in sorted(p.parent for p in (ROOT / "validation" / "store").glob("*/index.json")):
+        copy = tmp_path / store.name
+        shutil.copytree(store, copy)
+        index = sw.read_index(copy)
+        assert index["points"]
+        for entry in index["points"]:
+            point = copy / entry["dir"]
+            if not (point / "analysis.json").exists():
+                continue
+            (point / "analysis.json").touch()  # newer than summary.json, as the sweep left it
+            assert sw.stored_status(point) == "done"
+            analysis, reason = sw.analyse_point(point)
+            assert analysis is not None, reason
+            stored = json.loads((point / "analysis.json").read_text())
+            assert analysis.value("phi0") == stored["phi0"]["value"]
+            assert analysis.estimate("h").stderr == stored["h"]["stderr"]
+
+
+# ------------------------------------------------------------------------- as a user would
+def _python_section(readme: str) -> str:
+    section = readme.split("\n## Python\n", 1)[1].split("\n## ", 1)[0]
+    blocks = re.findall(r"```python\n(.*?)```", section, re.S)
+    assert blocks, "the README's Python section has no python block"
+    return "\n".join(blocks)
+
+
+@pytest.mark.lammps
+def test_the_readme_python_section_runs(tmp_path):
+    (tmp_path / "examples").symlink_to(ROOT / "examples")
+    script = tmp_path / "readme.py"
+    script.write_text(_python_section((ROOT / "README.md").read_text()))
+    result = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
+                            text=True, timeout=600)  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "done" in result.stdout
+    assert (tmp_path / "runs" / "readme-sweep" / "results.csv").exists()
+
+
+@pytest.mark.lammps
+def test_the_example_script_runs_a_point_and_a_sweep(tmp_path):
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "python_api.py")], cwd=tmp_path,
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    out = tmp_path / "runs" / "python-api"
+    assert rundir.RunSummary.load(out / "point").status == "done"
+    results = lh.load_results(out / "sweep")
+    assert len(results.table) == 4 and set(results.table["status"]) == {"done"}
+    assert (out / "sweep-velocity.png").stat().st_size > 5000
