@@ -166,3 +166,16 @@ def test_dataclasses_validate_when_built_directly():
         Material(mu_w=-0.1)
     # The defaults built directly are the loader's defaults.
     assert SimulationConfig() == load_config(None)
+
+
+def test_every_setting_has_its_meaning_in_its_dataclass_docstring():
+    # the documentation's configuration tables are made from these (docs/_ext/heapdocs.py)
+    from dataclasses import fields
+
+    from lammps_heap.config.settings import ALTERNATIVE_KEYS, SECTIONS, setting_docs
+
+    for section, cls in SECTIONS.items():
+        docs = setting_docs(section)
+        names = [f.name for f in fields(cls)] + [k for s, k in ALTERNATIVE_KEYS if s == section]
+        assert sorted(docs) == sorted(names), section
+        assert all(len(text) > 10 for text in docs.values()), section

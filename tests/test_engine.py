@@ -25,7 +25,8 @@ RESUME = DATA / "resume.toml"
 
 def _run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "lammps_heap", "run", *args, "--quiet"],
+        # the run's pictures are tested in test_api.py; here the engine is
+        [sys.executable, "-m", "lammps_heap", "run", *args, "--quiet", "--no-figures"],
         capture_output=True, text=True, timeout=600, cwd=cwd,
     )  # fmt: skip
 

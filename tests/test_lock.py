@@ -80,7 +80,7 @@ def test_run_and_resume_into_a_live_run_are_refused_and_touch_nothing(tmp_path):
             ["--resume", str(out)],
         ):
             result = subprocess.run(
-                [sys.executable, "-m", "lammps_heap", "run", *args, "--quiet"],
+                [sys.executable, "-m", "lammps_heap", "run", *args, "--quiet", "--no-figures"],
                 capture_output=True, text=True, timeout=120,
             )  # fmt: skip
             assert result.returncode == 2, result.stderr
@@ -96,7 +96,17 @@ def test_run_and_resume_into_a_live_run_are_refused_and_touch_nothing(tmp_path):
 @pytest.mark.lammps
 def test_two_runs_started_together_give_one_run_and_one_refusal(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "lammps_heap", "run", str(TINY), "--out", str(out), "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "lammps_heap",
+        "run",
+        str(TINY),
+        "--out",
+        str(out),
+        "--quiet",
+        "--no-figures",
+    ]
     # A longer settle keeps the first run alive while the second one starts up.
     first = subprocess.Popen(
         [*cmd, "--set", "protocol.settle_steps=1000000"], stderr=subprocess.PIPE, text=True

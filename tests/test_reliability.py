@@ -34,7 +34,9 @@ ONE_POINT = SWEEP + '[axes]\n"protocol.theta" = [34.0]\n'
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "lammps_heap", *args, "--quiet"],
+        # the run's pictures are tested in test_api.py (a sweep's points draw none)
+        [sys.executable, "-m", "lammps_heap", *args, "--quiet",
+         *(["--no-figures"] if args[0] == "run" else [])],
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip
 

@@ -267,7 +267,8 @@ def test_results_tables_have_every_column(store):
     assert math.isnan(failed["l_nu"]) and "Lost atoms" in failed["reason"]
     # where a fit failed its value is NaN and the reason names the quantity
     no_fit = results[(results["status"] == "done") & results["lambda"].isna()]
-    assert all("lambda" in r for r in no_fit["reason"])
+    assert len(no_fit) >= 1  # the tiny pile has no creep zone: its lambda fit fails
+    assert all("lambda" in r and "creep" in r for r in no_fit["reason"])
     parquet = pd.read_parquet(store / "results.parquet")
     assert list(parquet.columns) == list(results.columns) and len(parquet) == 3
     combined = pd.read_csv(store / "results_combined.csv")

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import optimize
 
-# Window rules (README, "Fits").
+# Window rules (docs, "Fits").
 BED_LAYERS = 1.5  # d: points below this depth belong to the glued bed row and its contacts
 CREEP_TOP_FRACTION = 0.02  # creep zone: V_x below this fraction of V_x at the free surface
 NOISE_FLOOR_SIGMAS = 2.0  # ... and V_x at least this many standard errors above zero

@@ -5,7 +5,7 @@ Profile building is kept apart from fitting (lammps_heap.analysis.fits): this mo
 per depth y (in d, from the floor), and the fits take any such table, from this package or
 from elsewhere.
 
-Conventions (README, "Profile columns"):
+Conventions (docs, "Profile columns"):
 - Volumes are slab volumes V_bin = L * gap * dy; the 3D volume fraction ``phi_3d`` is the
   grains' volume per slab volume. The paper's phi0 ~ 0.8 is the 2D area fraction of the
   grains' equatorial discs, ``phi_disc`` = (disc area in the bin) / (L dy), counted with

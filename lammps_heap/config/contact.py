@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from lammps_heap.errors import ConfigError
 
 MASS_MODELS = ("equal_mass", "constant_density")
-# LAMMPS implementations of the law (README, "Kernels"): auto picks the fastest exact one.
+# LAMMPS implementations of the law (docs, "Kernels"): auto picks the fastest exact one.
 KERNELS = ("auto", "granular", "hooke_history")
 
 # Bounds on how finely the time step must resolve the shortest binary contact.

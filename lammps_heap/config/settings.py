@@ -2,7 +2,7 @@
 
 Units: lengths in d (the mean grain diameter), masses in m, times in sqrt(d/g), angles in
 degrees, stiffness in mg/d. Defaults are the values of Camenen & Richard (Sec. 2) where
-the paper gives one; every other default is documented in the README.
+the paper gives one; every other default is documented in docs/configuration.md.
 
 Loading goes: TOML -> dict -> ``--set`` overrides -> unknown-key check -> derived
 defaults (sidewall gap, lattice spacing, grain count from a pile height) -> typed
@@ -32,14 +32,14 @@ from lammps_heap.errors import ConfigError, did_you_mean
 # disc fraction measured in settled reference piles, 0.84-0.87 (shared/notes/physics.md).
 SETTLED_DISC_FRACTION = 0.85
 DEFAULT_GRAIN_COUNT = 1000
-# The paper's "width 1.1d" read as 1.1 times the largest diameter (README, "Sidewall gap").
+# The paper's "width 1.1d" read as 1.1 times the largest diameter (docs, "Sidewall gap").
 GAP_OVER_D_MAX = 1.1
 LATTICE_OVER_D_MAX = 1.05
 # Neighbour skin, in d: a fifth of the mean diameter is the usual choice for granular
 # flows (LAMMPS examples use 0.2-0.3 d); flowing grains move < 0.01 d per step here.
 NEIGHBOR_SKIN = 0.2
 
-# Size limits (README, "Limits"): what one run may ask of LAMMPS and of the machine.
+# Size limits (docs, "Limits"): what one run may ask of LAMMPS and of the machine.
 # A grain costs about 1 kB in LAMMPS (sphere atom, contact history, neighbour lists).
 MAX_GRAINS = 10_000_000
 # LAMMPS reads step counts (run N, every N) as 32-bit integers.
@@ -89,7 +89,7 @@ class Material:
     mu_floor: friction of the flat floor that the bed is glued on and that stays under
         it (paper: "the wall and the glued grains form the bumpy bottom"); default mu_g.
         It touches a mobile grain only where the bed leaves a hole wider than that grain.
-    kernel: the LAMMPS implementation of the law (README, "Kernels"): ``auto`` (the
+    kernel: the LAMMPS implementation of the law (docs, "Kernels"): ``auto`` (the
         fastest exact one: ``hooke_history`` for equal_mass, ``granular`` for
         constant_density), ``granular`` (pair granular, damping set pair by pair) or
         ``hooke_history`` (gran/hooke/history with one damping per contact class; exact

@@ -1,6 +1,6 @@
 """Cross-check of the contact law: LAMMPS as this package configures it, against the
 independent implementation in :mod:`lammps_heap.crosscheck.reference` and against
-analytic answers (README, "Cross-check of the contact law").
+analytic answers (docs, "Cross-check of the contact law").
 
 - :mod:`~lammps_heap.crosscheck.reference`: the law in numpy, sharing no code with LAMMPS;
 - :mod:`~lammps_heap.crosscheck.scenes`: scenes and their integration on both sides;

@@ -25,7 +25,7 @@ Scenarios (shared/notes/physics.md, "Checks with exact answers"): head-on impact
 pair class (restitution e, contact time t_c), oblique impacts on a wall and between grains
 (tangential restitution, spin; gross sliding at large incidence), a sphere on an incline
 (rolling and sliding accelerations), a small packing under gravity (step by step).
-Tolerances are module constants, justified in the README ("Cross-check of the contact
+Tolerances are module constants, justified in the docs ("Cross-check of the contact
 law").
 """
 
@@ -38,6 +38,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from lammps_heap.analysis.fits import weighted_line
 from lammps_heap.config import SimulationConfig, contact
 from lammps_heap.crosscheck.reference import Conventions
 from lammps_heap.crosscheck.scenes import (
@@ -65,7 +66,7 @@ INCLINE_SKIP = 200  # steps left out of the acceleration fit (the spring loading
 PACKING_GRAINS = (6, 4)  # columns x rows of the small packing
 PACKING_STEPS = 3000
 
-# Tolerances (README, "Cross-check of the contact law"). Impact tolerances are in time
+# Tolerances (docs, "Cross-check of the contact law"). Impact tolerances are in time
 # steps: a contact starts and ends between two steps, which makes one impact's e and t_c
 # first order in dt / t_c, with a size that grows with the damping (zeta / e for e, zeta
 # for t_c). Each is about 1.3 to 2 times the largest deviation measured with 64 phases for
@@ -456,9 +457,9 @@ class Incline:
     def measure(self, scene: Scene, traj: Trajectory) -> tuple[float, float]:
         t = np.arange(scene.steps + 1) * scene.timestep
         window = slice(INCLINE_SKIP, None)
-        accel = np.polyfit(t[window], traj.v[window, 0, 0], 1)[0]
-        spin = np.polyfit(t[window], -traj.omega[window, 0, 2] * 0.5, 1)[0]
-        return float(accel), float(spin)
+        accel = weighted_line(t[window], traj.v[window, 0, 0]).slope
+        spin = weighted_line(t[window], -traj.omega[window, 0, 2] * 0.5).slope
+        return accel, spin
 
     def rows(self, config: SimulationConfig, scene: Scene, lmp: Trajectory, ref: Trajectory):
         (la, ls), (ra, rs) = self.measure(scene, lmp), self.measure(scene, ref)

@@ -57,6 +57,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lammps_heap.config.contact import normal_damping
+from lammps_heap.errors import ConfigError
 
 # Lever arms from a sphere's centre to the contact point (the paper names neither).
 # velocity: the contact point's velocity is that of each sphere's surface,
@@ -156,9 +157,11 @@ class Conventions:
 
     def __post_init__(self) -> None:
         if self.torque_lever_grain not in TORQUE_LEVERS_GRAIN:
-            raise ValueError(f"torque_lever_grain must be one of {TORQUE_LEVERS_GRAIN}")
+            raise ConfigError("torque_lever_grain", self.torque_lever_grain,
+                              f"must be one of {TORQUE_LEVERS_GRAIN}")  # fmt: skip
         if self.spring_update not in SPRING_UPDATES:
-            raise ValueError(f"spring_update must be one of {SPRING_UPDATES}")
+            raise ConfigError("spring_update", self.spring_update,
+                              f"must be one of {SPRING_UPDATES}")  # fmt: skip
 
     def advance_spring(
         self, spring: np.ndarray, v_t: np.ndarray, n: np.ndarray, dt: float

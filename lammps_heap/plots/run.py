@@ -48,7 +48,7 @@ logger = logging.getLogger(__name__)
 
 RUN_FIGURES = ("profiles", "time_series", "snapshot")
 FIGURE_FILES = tuple(f"{name}.{ext}" for name in RUN_FIGURES for ext in ("png", "pdf"))
-# The series of monitor.csv drawn, with their labels (README, "The run directory").
+# The series of monitor.csv drawn, with their labels (docs, "The run directory").
 SERIES = (
     ("ke_mobile", r"$E_k$ of the mobile grains / $mgd$"),
     ("flow_rate", r"flow rate $\sum m v_x / L$ / $m\sqrt{g/d}$"),

@@ -1,4 +1,4 @@
-"""The run directory: one parameter point's files (README, "The run directory").
+"""The run directory: one parameter point's files (docs, "The run directory").
 
 - :mod:`~lammps_heap.rundir.files`: file names, atomic writes, the JSON and CSV written there;
 - :mod:`~lammps_heap.rundir.lock`: one writer per run directory (``flock``);

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, TypeGuard
 
 from lammps_heap.deck import STAGES
+from lammps_heap.errors import RunDirError
 from lammps_heap.outputs import split_blocks
 from lammps_heap.rundir.files import STATE, atomic_write_json, atomic_write_text, read_json
 
@@ -92,7 +93,7 @@ class Progress:
 
     @classmethod
     def from_record(cls, record: dict[str, Any]) -> Progress:
-        """The progress saved in a checkpoint record; ValueError when it is not one."""
+        """The progress saved in a checkpoint record; RunDirError when it is not one."""
         types: dict[str, type | tuple[type, ...]] = {
             "stage": str, "stage_done": bool, "stage_start": int, "step": int,
             "tilt_step": (int, type(None)), "window_start": (int, type(None)),
@@ -104,15 +105,15 @@ class Progress:
         for f in fields(cls):
             if f.name not in record:
                 if f.name in ("stage", "step"):
-                    raise ValueError(f"no {f.name!r}")
+                    raise RunDirError("checkpoint record", f"no {f.name!r}")
                 continue
             value = record[f.name]
             bad_bool = isinstance(value, bool) and types[f.name] is not bool
             if bad_bool or not isinstance(value, types[f.name]):
-                raise ValueError(f"{f.name!r} is {value!r}")
+                raise RunDirError("checkpoint record", f"{f.name!r} is {value!r}")
             values[f.name] = value
         if values["stage"] not in STAGES:
-            raise ValueError(f"unknown stage {values['stage']!r}")
+            raise RunDirError("checkpoint record", f"unknown stage {values['stage']!r}")
         return cls(**values)
 
 
@@ -173,8 +174,8 @@ def _record_problem(record: dict[str, Any] | None, step: int) -> str:
         return f"names checkpoint {record.get('checkpoint')!r}"
     try:
         progress = Progress.from_record(record)
-    except ValueError as exc:
-        return f"is of the wrong shape ({exc})"
+    except RunDirError as exc:
+        return f"is of the wrong shape ({exc.problem})"
     if progress.step != step:
         return f"says step {progress.step}"
     return ""

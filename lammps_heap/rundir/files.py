@@ -1,5 +1,5 @@
 """The run directory's files: their names, atomic writes, and the JSON and CSV the
-package writes there (README, "The run directory").
+package writes there (docs, "The run directory").
 
 Python-side files are written atomically (a temporary file renamed into place), so a
 crash never leaves half a summary.

@@ -45,7 +45,7 @@ def locked(run_dir: str | Path, create: bool = True) -> Iterator[Path]:
         except OSError as exc:  # e.g. Lustre mounted without -o flock
             raise RunDirError(
                 str(run_dir), f"cannot be locked: {exc.strerror} (the filesystem must support "
-                "flock: README, \"Where it runs\")",
+                "flock: docs/sweeps.md, \"Where it runs\")",
             ) from None  # fmt: skip
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())

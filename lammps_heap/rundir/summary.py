@@ -1,6 +1,6 @@
 """How a run ended: :class:`RunSummary`, the typed view of RUN_DIR/summary.json.
 
-The engine writes summary.json (README, "The run directory"); this object reads it back
+The engine writes summary.json (docs, "The run directory"); this object reads it back
 with typed fields (status, steps, the averaging window, timings, paths of the outputs)
 and gives the document itself with :meth:`RunSummary.to_dict`. Reading ``summary["status"]``
 as a mapping still works, for code written when runs returned the JSON document.
@@ -17,7 +17,7 @@ from typing import Any
 from lammps_heap.errors import RunDirError
 from lammps_heap.rundir.files import SUMMARY, read_json
 
-# Exit status of ``lammps-heap run`` per run status (README, "Commands").
+# Exit status of ``lammps-heap run`` per run status (docs, "Commands").
 EXIT_STATUS = {"done": 0, "failed": 1, "arrested": 3, "not_steady": 3, "interrupted": 130}
 
 
@@ -134,7 +134,7 @@ class RunSummary(Mapping[str, Any]):
     # ------------------------------------------------------------------ derived
     @property
     def exit_status(self) -> int:
-        """The exit status ``lammps-heap run`` gives this run (README, "Commands")."""
+        """The exit status ``lammps-heap run`` gives this run (docs, "Commands")."""
         return EXIT_STATUS.get(self.status, 1)
 
     @property
