@@ -34,6 +34,7 @@ from lammps_heap.sweep.store import (
     CHILD_LOG,
     FINISHED_OK,
     Job,
+    adopt_older_points,
     plan_jobs,
     point_command,
     prepare_store,
@@ -536,6 +537,10 @@ def run_sweep(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError("{out|--out}", str(out), f"cannot be made: {exc.strerror}") from None
+    adopted = adopt_older_points(sweep, out)
+    if adopted:
+        logger.info(f"sweep: {len(adopted)} point directories of an older version renamed to "
+                    "their hash (same configuration)")  # fmt: skip
     prepare_store(sweep, out)
     notes: dict[str, str] = {}
     jobs, status = plan_jobs(sweep, out, retry_failed, notes)

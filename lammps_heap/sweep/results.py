@@ -30,7 +30,14 @@ from lammps_heap.analysis import Analysis, analyze_run_dir, fits
 from lammps_heap.analysis.stats import combine_replicas
 from lammps_heap.errors import ConfigError, LammpsHeapError, StoreError, spell
 from lammps_heap.sweep.grid import SEED, THETA, Sweep, SweepPoint
-from lammps_heap.sweep.store import FINISHED_OK, POINTS_DIR, point_dir, read_index, stored
+from lammps_heap.sweep.store import (
+    FINISHED_OK,
+    POINTS_DIR,
+    adopt_older_points,
+    point_dir,
+    read_index,
+    stored,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -297,6 +304,7 @@ def gather_results(sweep: Sweep, out: str | Path) -> SweepResults:
     """Analyse the finished points and write results.csv / .parquet,
     results_combined.csv and relations.csv into ``out``; returns them."""
     out = Path(out)
+    adopt_older_points(sweep, out)
     table = results_table(sweep, out)
     combined = combined_table(table, sweep.axes)
     relations = relations_table(combined, sweep.axes)

@@ -8,6 +8,8 @@ every point with its status. What a point's directory holds decides what runs ne
 
 from __future__ import annotations
 
+import json
+import logging
 import os
 import sys
 import time
@@ -16,9 +18,11 @@ from pathlib import Path
 from typing import Any
 
 from lammps_heap import rundir
-from lammps_heap.config import to_toml
-from lammps_heap.errors import ConfigError, spell
+from lammps_heap.config import SimulationConfig, load_config, to_toml
+from lammps_heap.errors import ConfigError, LammpsHeapError, spell
 from lammps_heap.sweep.grid import Sweep, SweepPoint
+
+logger = logging.getLogger(__name__)
 
 POINTS_DIR = "points"
 INDEX = "index.json"
@@ -29,6 +33,44 @@ FINISHED_OK = ("done", "arrested", "not_steady")
 
 def point_dir(out: Path, point: SweepPoint) -> Path:
     return Path(out) / POINTS_DIR / point.key
+
+
+def _config_key(config: SimulationConfig) -> str:
+    return json.dumps(config.to_dict(), sort_keys=True)
+
+
+def adopt_older_points(sweep: Sweep, out: Path) -> dict[str, str]:
+    """Give back their points to directories named by an older version's hash.
+
+    A point's directory is named by the hash of its whole resolved configuration, so a
+    setting added to the package (with a default that changes nothing) renames every
+    point. A directory of the store whose config.toml, read by this version (new settings
+    at their defaults), is exactly a point's configuration is that point: it is renamed
+    to the point's hash (unless a live process holds it). A configuration that differs in
+    any value (a changed default included) is not adopted: that point runs anew.
+    Returns {old name: new name}.
+    """
+    points = Path(out) / POINTS_DIR
+    if not points.is_dir():
+        return {}
+    keys = {p.key for p in sweep.points}
+    wanted = {_config_key(p.config): p.key for p in sweep.points if not (points / p.key).exists()}
+    if not wanted:
+        return {}
+    moved = {}
+    for path in sorted(points.iterdir()):
+        if path.name in keys or not (path / rundir.CONFIG).exists():
+            continue
+        try:
+            key = wanted.get(_config_key(load_config(path / rundir.CONFIG)))
+        except LammpsHeapError:
+            continue
+        if key is None or (points / key).exists() or rundir.is_locked(path):
+            continue
+        path.rename(points / key)
+        moved[path.name] = key
+        logger.info("point %s adopted as %s (same configuration, older hash)", path.name, key)
+    return moved
 
 
 def stored(run_dir: Path) -> rundir.Found:
