@@ -528,6 +528,7 @@ KNOWN_FILES = (
     rundir.SUMMARY, rundir.STATE, rundir.CONFIG, rundir.DECK, rundir.MONITOR, rundir.STEADY,
     rundir.RUN_LOG, "log.lammps", "profiles.dat", "series.dat", "grains.dump", "final.dump",
     "final.restart", "restart.a.lmp", "restart.b.lmp", "analysis.json", "profiles.csv",
+    *rundir.FIGURE_FILES,
 )  # fmt: skip
 
 

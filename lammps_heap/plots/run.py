@@ -46,8 +46,7 @@ from lammps_heap.rundir import RunSummary
 
 logger = logging.getLogger(__name__)
 
-RUN_FIGURES = ("profiles", "time_series", "snapshot")
-FIGURE_FILES = tuple(f"{name}.{ext}" for name in RUN_FIGURES for ext in ("png", "pdf"))
+RUN_FIGURES, FIGURE_FILES = rundir.RUN_FIGURES, rundir.FIGURE_FILES
 # The series of monitor.csv drawn, with their labels (docs, "The run directory").
 SERIES = (
     ("ke_mobile", r"$E_k$ of the mobile grains / $mgd$"),

@@ -25,6 +25,9 @@ MONITOR = "monitor.csv"
 STEADY = "steady.json"
 RUN_LOG = "run.log"
 LOCK = "run.lock"
+# The run's pictures (lammps_heap.plots.run), PNG and PDF each.
+RUN_FIGURES = ("profiles", "time_series", "snapshot")
+FIGURE_FILES = tuple(f"{name}.{ext}" for name in RUN_FIGURES for ext in ("png", "pdf"))
 
 
 def _umask() -> int:
