@@ -15,7 +15,9 @@ Readers, and why these:
   written), not from its ``positions`` and ``velocities``: those are float32 (7
   significant digits, which would blur the displacement of a creeping grain) and the
   positions are moved to the box's lower corner (z would no longer be 0 between the
-  sidewalls).
+  sidewalls). Its reader parses each atom line in Python: 38 frames of 400 grains take
+  0.19 s (np.loadtxt took 0.04 s), plus 0.6 s to import MDAnalysis once; a validation
+  point (2670 grains, about 100 frames) about 3 s.
 - ave/chunk and ave/time files: the block splitter below, because a resume needs the raw
   lines of each block to cut a file back to a step, and the tables are read from those same
   blocks (``lammps.formats.AvgChunkFile`` would be a second parser of the same format).
