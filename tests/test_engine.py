@@ -14,8 +14,7 @@ import pytest
 
 from lammps_heap import cli, engine, rundir
 from lammps_heap.config import load_config
-from lammps_heap.outputs import read_ave_time
-from lammps_heap.rundir import split_blocks
+from lammps_heap.outputs import read_ave_time, split_blocks
 
 from .conftest import DATA, TINY, wait_for
 
@@ -25,7 +24,8 @@ RESUME = DATA / "resume.toml"
 
 def _run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "lammps_heap", "run", *args, "--quiet"],
+        # the run's pictures are tested in test_api.py; here the engine is
+        [sys.executable, "-m", "lammps_heap", "run", *args, "--quiet", "--no-figures"],
         capture_output=True, text=True, timeout=600, cwd=cwd,
     )  # fmt: skip
 

@@ -8,7 +8,7 @@ unit normal n pointing from j to i, overlap delta = R_i + R_j - |x_i - x_j| > 0:
     |F_t| <= mu |F_n|                                 (Coulomb: Delta_s is truncated)
 
 with gamma_n = eta_n = 2 zeta sqrt(m_eff k_n) set per pair from the restitution e
-(:func:`lammps_heap.contact.normal_damping`), m_eff = m_i m_j / (m_i + m_j). A sidewall is
+(:func:`lammps_heap.config.contact.normal_damping`), m_eff = m_i m_j / (m_i + m_j). A sidewall is
 a sphere of infinite mass and radius (a plane, m_eff = m_i) with its own mu; a frozen bed
 grain has infinite mass (m_eff = m_i) and never moves. Spheres are solid: I = m D^2 / 10.
 Newton's equations are integrated by velocity-Verlet at a fixed time step.
@@ -56,7 +56,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lammps_heap.contact import normal_damping
+from lammps_heap.config.contact import normal_damping
+from lammps_heap.errors import ConfigError
 
 # Lever arms from a sphere's centre to the contact point (the paper names neither).
 # velocity: the contact point's velocity is that of each sphere's surface,
@@ -156,9 +157,11 @@ class Conventions:
 
     def __post_init__(self) -> None:
         if self.torque_lever_grain not in TORQUE_LEVERS_GRAIN:
-            raise ValueError(f"torque_lever_grain must be one of {TORQUE_LEVERS_GRAIN}")
+            raise ConfigError("torque_lever_grain", self.torque_lever_grain,
+                              f"must be one of {TORQUE_LEVERS_GRAIN}")  # fmt: skip
         if self.spring_update not in SPRING_UPDATES:
-            raise ValueError(f"spring_update must be one of {SPRING_UPDATES}")
+            raise ConfigError("spring_update", self.spring_update,
+                              f"must be one of {SPRING_UPDATES}")  # fmt: skip
 
     def advance_spring(
         self, spring: np.ndarray, v_t: np.ndarray, n: np.ndarray, dt: float
