@@ -22,7 +22,13 @@ from lammps_heap.errors import ConfigError, RunDirError
 from .conftest import TINY
 
 ROOT = Path(__file__).resolve().parents[1]
-STORES = sorted((ROOT / "validation" / "store").glob("*/points/*/summary.json"))
+# The finished, analysed points of the committed validation stores (written by earlier
+# versions of the package): the files the tests below read back.
+STORES = sorted(
+    path
+    for path in (ROOT / "validation" / "store").glob("*/points/*/summary.json")
+    if (path.parent / "analysis.json").exists()
+)
 
 
 def test_the_package_exports_the_api_without_importing_it_all():
@@ -142,8 +148,6 @@ def test_messages_to_python_callers_name_arguments_not_flags(run, capsys):
 @pytest.mark.parametrize("summary", STORES, ids=[p.parent.name for p in STORES])
 def test_run_directories_written_before_are_read(summary, tmp_path):
     point = summary.parent
-    if not (point / "analysis.json").exists():
-        pytest.skip("not analysed yet")
     stored = json.loads((point / "analysis.json").read_text())
     result = lh.Analysis.load(point)
     assert result.to_dict() == json.loads(json.dumps(stored))
@@ -151,10 +155,14 @@ def test_run_directories_written_before_are_read(summary, tmp_path):
     copy = tmp_path / point.name
     shutil.copytree(point, copy)
     figures = lh.plot_run(copy)
-    assert {p.name for p in figures.files} == {
-        f"{n}.{e}" for n in ("profiles", "time_series") for e in ("png", "pdf")
-    }
-    assert any("snapshot" in n for n in figures.notes)
+    # Stores commit no snapshots (grains.dump): a checkout draws the snapshot only where
+    # the run that made it left its dump on the machine.
+    names = ["profiles", "time_series"]
+    if (copy / "grains.dump").exists():
+        names.append("snapshot")
+    assert {p.name for p in figures.files} == {f"{n}.{e}" for n in names for e in ("png", "pdf")}
+    if "snapshot" not in names:
+        assert any("snapshot" in n for n in figures.notes)
 
 
 @pytest.mark.skipif(not STORES, reason="no validation store in this checkout")
