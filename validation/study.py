@@ -12,8 +12,10 @@ Writes into --out:
                  lambda with its statistical and window (systematic) errors, phi0, y0,
                  the flow rate over the averaging window, the granular temperature at the
                  free surface, the steady start, drift of lambda, cost
-  relations.csv  per friction pair: lambda vs h and lambda vs h_v (affine, weighted by
-                 the statistical error of lambda), l_nu vs tan(theta)
+  relations.csv  per friction pair and reading: lambda vs h and lambda vs h_v (affine,
+                 weighted by lambda's statistical error, and by it and the window
+                 systematic in quadrature; errors scaled by sqrt(chi2/dof) where that
+                 exceeds 1), l_nu vs tan(theta)
   figures/       fig2_solid_fraction_*, fig3_velocity_*, fig4a_lambda_vs_h,
                  fig4b_lambda_vs_h, fig5_mu_of_i, thickness_vs_theta, decay_length_*
 """
@@ -64,6 +66,7 @@ def point_row(path: Path) -> dict | None:
         "mass_model": config["material"]["mass_model"],
         "kernel": config["material"].get("kernel", "granular"),
         "seed": config["protocol"]["seed"],
+        "reading": reading(_json(path / "point.json")),
         "status": summary.get("status", "pending"),
     }
     for key in ("phi0", "y0", "l_nu", "h", "lambda", "h_velocity", "mu_s", "mu_2", "I0",
@@ -92,6 +95,23 @@ def point_row(path: Path) -> dict | None:
     row["surface_temperature"] = _surface_temperature(path / "profiles.csv", row["y0"])
     row["dilation_width"] = _dilation_width(path / "profiles.csv", row["phi0"], doc)
     return row
+
+
+# What a ladder varies: a point whose sweep also varies anything else is a test of a
+# reading of the paper (readings-68.toml), not a ladder point.
+LADDER_AXES = ("protocol.theta", "material.mu_g", "material.mu_w")
+
+
+def reading(point: dict) -> str:
+    """'default' for a ladder point, else the sweep values that make it a test of a
+    reading (from the store's point.json, e.g. 'gap 1.5' or 'mass_model constant_density')."""
+    values = point.get("values") or {}
+    changed = [
+        f"{key.split('.')[-1]} {value:g}" if isinstance(value, int | float)
+        else f"{key.split('.')[-1]} {value}"
+        for key, value in values.items() if key not in LADDER_AXES
+    ]  # fmt: skip
+    return ", ".join(changed) or "default"
 
 
 def _dilation_width(path: Path, phi0: float, doc: dict) -> float:
@@ -158,26 +178,49 @@ def collect(stores: list[Path]) -> pd.DataFrame:
 
 
 def relations(table: pd.DataFrame) -> pd.DataFrame:
-    """Affine fits per friction pair (and gap) over the flowing points."""
+    """Affine fits per friction pair and reading over the flowing points.
+
+    Each lambda relation is fitted twice (column ``weights``): with lambda's statistical
+    error alone, and with its statistical error and window systematic in quadrature.
+    Where the points scatter more than their errors allow (chi2/dof > 1) the slope and
+    intercept errors are scaled by sqrt(chi2/dof) (the Birge ratio, column
+    ``error_scale``), so a line never claims more precision than its own scatter.
+    """
     rows = []
     flowing = table[table["status"].isin(FLOWING)]
-    for (mu_g, mu_w, gap), part in flowing.groupby(["mu_g", "mu_w", "gap"]):
-        part = part.assign(tan_theta=np.tan(np.radians(part["theta"])))
-        for name, x, y, err in (
-            ("lambda_vs_h", "h", "lambda", "lambda_err"),
-            ("lambda_vs_h_velocity", "h_velocity", "lambda", "lambda_err"),
-            ("lambda_displacement_vs_h", "h", "lambda_displacement", "lambda_displacement_err"),
-            ("l_nu_vs_tan_theta", "tan_theta", "l_nu", "l_nu_err"),
-        ):
+    flowing = flowing.assign(
+        tan_theta=np.tan(np.radians(flowing["theta"])),
+        lambda_total=np.hypot(flowing["lambda_err"], flowing["lambda_sys"].fillna(0)),
+        lambda_displacement_total=np.hypot(flowing["lambda_displacement_err"],
+                                           flowing["lambda_displacement_sys"].fillna(0)),
+    )  # fmt: skip
+    fits_to_make = []
+    for total in (False, True):
+        t = "_total" if total else "_err"
+        weights = "statistical+window" if total else "statistical"
+        fits_to_make += [
+            ("lambda_vs_h", "h", "lambda", "lambda" + t, weights),
+            ("lambda_vs_h_velocity", "h_velocity", "lambda", "lambda" + t, weights),
+            ("lambda_displacement_vs_h", "h", "lambda_displacement",
+             "lambda_displacement" + t, weights),
+        ]  # fmt: skip
+    fits_to_make.append(("l_nu_vs_tan_theta", "tan_theta", "l_nu", "l_nu_err", "statistical"))
+    for (mu_g, mu_w, read), part in flowing.groupby(["mu_g", "mu_w", "reading"]):
+        if len(part) < 2:  # a single test of a reading: no line (its row is in points)
+            continue
+        for name, x, y, err, weights in fits_to_make:
             good = part[np.isfinite(part[x]) & np.isfinite(part[y]) & (part[err] > 0)]
             fit = fits.fit_line(good[x], good[y], good[err])
-            row = {"relation": name, "mu_g": mu_g, "mu_w": mu_w, "gap": gap,
+            row = {"relation": name, "mu_g": mu_g, "mu_w": mu_w, "reading": read,
+                   "weights": weights, "gap": float(part["gap"].iloc[0]),
                    "n_points": len(good)}  # fmt: skip
             if fit.ok:
-                row.update(slope=fit["slope"].value, slope_err=fit["slope"].stderr,
+                chi2 = fit.chi2_reduced
+                birge = math.sqrt(max(1.0, chi2)) if np.isfinite(chi2) else 1.0
+                row.update(slope=fit["slope"].value, slope_err=fit["slope"].stderr * birge,
                            intercept=fit["intercept"].value,
-                           intercept_err=fit["intercept"].stderr,
-                           chi2_reduced=fit.chi2_reduced,
+                           intercept_err=fit["intercept"].stderr * birge,
+                           chi2_reduced=chi2, error_scale=birge,
                            x_min=float(good[x].min()), x_max=float(good[x].max()))  # fmt: skip
             else:
                 row["reason"] = fit.reason
@@ -218,8 +261,7 @@ def _pair(mu_g: float, mu_w: float) -> str:
 
 def figures(table: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out: Path):
     notes: list[str] = []
-    default_gap = table["gap"].mode().iloc[0] if len(table) else 1.32
-    base = table[(table["status"].isin(FLOWING)) & (np.isclose(table["gap"], default_gap))]
+    base = table[(table["status"].isin(FLOWING)) & (table["reading"] == "default")]
     for (mu_g, mu_w), part in base.groupby(["mu_g", "mu_w"]):
         series = _series(part, stores)
         if not series:
@@ -259,29 +301,31 @@ def figures(table: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out
                 total = np.hypot(good["lambda_err"], good["lambda_sys"].fillna(0))
                 ax.errorbar(good[x], good["lambda"], yerr=total, xerr=good[f"{x}_err"].fillna(0),
                             fmt="o", ms=4, capsize=2, color=color,
-                            label=rf"${other.replace('_', '_')} = {key:g}$")  # fmt: skip
+                            label=rf"$\mu_{other[-1]} = {key:g}$")  # fmt: skip
                 r = rel[(rel["relation"] == ("lambda_vs_" + x)) & np.isclose(rel[fixed], value)
-                        & np.isclose(rel[other], key)]  # fmt: skip
+                        & np.isclose(rel[other], key) & (rel["reading"] == "default")
+                        & (rel["weights"] == "statistical")]  # fmt: skip
                 if len(r) and np.isfinite(r.iloc[0].get("slope", math.nan)):
                     r = r.iloc[0]
                     xs = np.linspace(r["x_min"], r["x_max"], 20)
                     ax.plot(xs, r["slope"] * xs + r["intercept"], "-", lw=1, color=color)
         xlabels = ("h = 2 l_nu (tanh of phi) / d", "h_v (from V_x) / d")
         for ax, xl in zip(axes, xlabels, strict=True):
-            ax.set(xlabel=xl, ylabel=r"$\lambda$ / d", title=f"{fixed} = {value:g}")
+            ax.set(xlabel=xl, ylabel=r"$\lambda$ / d", title=rf"$\mu_{fixed[-1]} = {value:g}$")
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(fontsize="small", frameon=False)
         _save(fig, out, f"{tag}_lambda_vs_h")
     fig, axes = _figure(2)
-    for (mu_w, sub), color in zip(base.groupby("mu_w"), plots._colors(base["mu_w"].nunique()),
-                                  strict=False):  # fmt: skip
+    pairs = base.groupby(["mu_g", "mu_w"])
+    for ((mu_g, mu_w), sub), color in zip(pairs, plots._colors(pairs.ngroups), strict=False):
+        pair = rf"$\mu_g = {mu_g:g}, \mu_w = {mu_w:g}$"
         axes[0].errorbar(sub["theta"], sub["h"], yerr=sub["h_err"], fmt="o-", color=color,
-                         label=f"h (tanh), mu_w = {mu_w:g}")  # fmt: skip
+                         label=f"h (tanh), {pair}")  # fmt: skip
         axes[0].plot(sub["theta"], sub["h_velocity"], "s--", color=color,
-                     label=f"h_v (velocity), mu_w = {mu_w:g}")  # fmt: skip
+                     label=f"h_v (velocity), {pair}")  # fmt: skip
         axes[1].errorbar(sub["theta"], sub["lambda"], yerr=np.hypot(sub["lambda_err"],
                          sub["lambda_sys"].fillna(0)), fmt="o-", color=color,
-                         label=f"mu_w = {mu_w:g}")  # fmt: skip
+                         label=pair)  # fmt: skip
     axes[0].set(xlabel=r"$\theta$ (degrees)", ylabel="thickness / d")
     axes[1].set(xlabel=r"$\theta$ (degrees)", ylabel=r"$\lambda$ / d")
     for ax in axes:
@@ -300,35 +344,39 @@ def _fmt(value: float, err: float | None = None, digits: int = 3) -> str:
 
 def markdown_tables(table: pd.DataFrame, rel: pd.DataFrame) -> str:
     """The points and relations as Markdown tables (for validation/REPORT.md)."""
-    lines = ["| store | theta | mu_g | mu_w | gap | grains | status | phi0 | h (tanh) | h_v | "
+    lines = ["| store | reading | theta | mu_g | mu_w | gap | grains | status | phi0 | h (tanh) | "
+             "h_v | "
              "lambda (vx) +- stat (window) | lambda (displacements) | flow rate | T surface | "
              "lambda drift (3 parts) | core-h |",
-             "|" + " --- |" * 16]  # fmt: skip
+             "|" + " --- |" * 17]  # fmt: skip
     for _, r in table.iterrows():
         lam = _fmt(r["lambda"], r["lambda_err"])
         if np.isfinite(r["lambda_sys"]):
             lam += f" ({r['lambda_sys']:.2g})"
         lines.append(
-            f"| {r['store']} | {r['theta']:g} | {r['mu_g']:g} | {r['mu_w']:g} | {r['gap']:.3g} | "
+            f"| {r['store']} | {r['reading']} | {r['theta']:g} | {r['mu_g']:g} | {r['mu_w']:g} | "
+            f"{r['gap']:.3g} | "
             f"{r['count']} | {r['status']} | {_fmt(r['phi0'], r['phi0_err'])} | "
             f"{_fmt(r['h'], r['h_err'])} | {_fmt(r['h_velocity'])} | {lam} | "
             f"{_fmt(r['lambda_displacement'], r['lambda_displacement_err'])} | "
             f"{_fmt(r['flow_rate'], r['flow_rate_err'])} | {_fmt(r['surface_temperature'])} | "
             f"{r['lambda_drift'] or '-'} | {_fmt(r['wall_time_h'], digits=2)} |"
         )
-    lines += ["", "| relation | mu_g | mu_w | gap | points | slope | intercept | chi2/dof | "
-              "x range |", "|" + " --- |" * 9]  # fmt: skip
+    lines += ["", "| relation | mu_g | mu_w | reading | weights | points | slope | intercept | "
+              "chi2/dof | x range |", "|" + " --- |" * 10]  # fmt: skip
     for _, r in rel.iterrows():
         if np.isfinite(r.get("slope", np.nan)):
             lines.append(
-                f"| {r['relation']} | {r['mu_g']:g} | {r['mu_w']:g} | {r['gap']:.3g} | "
+                f"| {r['relation']} | {r['mu_g']:g} | {r['mu_w']:g} | {r['reading']} | "
+                f"{r['weights']} | "
                 f"{r['n_points']} | {_fmt(r['slope'], r['slope_err'])} | "
                 f"{_fmt(r['intercept'], r['intercept_err'])} | {_fmt(r['chi2_reduced'])} | "
                 f"{r['x_min']:.3g}-{r['x_max']:.3g} |"
             )
         else:
             lines.append(
-                f"| {r['relation']} | {r['mu_g']:g} | {r['mu_w']:g} | {r['gap']:.3g} | "
+                f"| {r['relation']} | {r['mu_g']:g} | {r['mu_w']:g} | {r['reading']} | "
+                f"{r['weights']} | "
                 f"{r['n_points']} | - | - | - | {r.get('reason', '')} |"
             )
     return "\n".join(lines) + "\n"
