@@ -1,4 +1,4 @@
-"""Long physics runs (about 20 minutes): `python3 dev.py test -m validate`.
+"""Long physics runs (about 20 minutes each): `python3 dev.py test -m validate`.
 
 The reference point of shared/notes/physics.md at its scale (validation/reference-34deg.toml:
 1000 grains, theta = 34 degrees, mu_g = 0.3, mu_w = 0.6), checked against what the notes
@@ -7,6 +7,8 @@ and the paper say such a pile does. Recorded results: validation/results/referen
 
 from __future__ import annotations
 
+import json
+import math
 from pathlib import Path
 
 import pytest
@@ -35,3 +37,76 @@ def test_reference_point_has_a_steady_surface_flow_over_exponential_creep(tmp_pa
     mb = doc["momentum_balance"]
     assert abs(mb["mean_ratio_yy"] - 1) < 0.05 and abs(mb["mean_ratio_xy"] - 1) < 0.1
     assert 0.3 < mb["wall_share_x"] < 1.0
+
+
+# ---------------------------------------------------------------- the claims (REPORT.md)
+# One reduced point per claim of validation/REPORT.md: a committed ladder point rerun from
+# its own config.toml (same seed, so the same trajectory up to the averaging window) with a
+# third of its averaging (5e5 steps instead of 1.5e6), checked against the committed numbers
+# within three combined standard errors (the committed one, the rerun's, and lambda's
+# window systematic where lambda is compared). About 15-25 minutes of one core each:
+#     python3 dev.py test -m validate -k claim
+STORE = Path(__file__).parents[1] / "validation" / "store"
+REDUCED = {"protocol.average_steps": 500_000}
+
+
+def _committed(store: str, theta: float) -> Path:
+    for point in sorted((STORE / store / "points").glob("*")):
+        doc = json.loads((point / "point.json").read_text())
+        values = doc.get("values", {})
+        if values.get("protocol.theta") == theta and len(values) == 1:
+            return point
+    raise LookupError(f"no committed {theta:g}-degree point in validation/store/{store}")
+
+
+def _agree(name: str, rerun: dict, committed: dict, systematic: float = 0.0) -> None:
+    new, old = rerun[name], committed[name]
+    tol = 3 * math.sqrt(new["stderr"] ** 2 + old["stderr"] ** 2 + systematic**2)
+    assert abs(new["value"] - old["value"]) <= tol, (
+        f"{name}: rerun {new['value']:.4g} +- {new['stderr']:.2g}, committed "
+        f"{old['value']:.4g} +- {old['stderr']:.2g} (tolerance {tol:.2g})"
+    )
+
+
+def _rerun(store: str, theta: float, tmp_path: Path) -> tuple[dict, dict]:
+    point = _committed(store, theta)
+    committed = json.loads((point / "analysis.json").read_text())
+    config = load_config(point / "config.toml", REDUCED)
+    summary = engine.run_point(config, tmp_path / "run", quiet=True, reporters=[])
+    assert summary["status"] == "done"
+    return analyze_run_dir(tmp_path / "run").to_dict(), committed
+
+
+@pytest.mark.validate
+def test_claims_1_2_3_8_phi_l_nu_velocity_zones_and_mu_of_i_at_40_degrees(tmp_path):
+    """Claims 1 (phi0 and three zones in phi), 2 (l_nu), 3 (three zones of V_x) and 8
+    (mu(I)) on the 40-degree point of ladder-mu_w0.6."""
+    rerun, committed = _rerun("ladder-mu_w0.6", 40.0, tmp_path)
+    for name in ("phi0", "l_nu", "h", "h_velocity", "mu_s"):
+        _agree(name, rerun, committed)
+    assert 0.85 < rerun["phi0"]["value"] < 0.89  # REPORT: 0.872, above the paper's 0.8
+    lo, hi = rerun["creep_window"]
+    assert hi - lo >= 5.0  # a creep zone below the flowing layer, several d deep
+    _agree("lambda", rerun, committed, committed["lambda_systematic"])
+
+
+@pytest.mark.validate
+def test_claims_4_5_lambda_and_h_of_a_thick_flow_at_68_degrees(tmp_path):
+    """Claims 4 (lambda affine in h: the point's lambda and h) and 5 (lambda of several d
+    for a thick flow) on the 68-degree point of steep-mu_w1."""
+    rerun, committed = _rerun("steep-mu_w1", 68.0, tmp_path)
+    for name in ("h", "h_velocity", "phi0"):
+        _agree(name, rerun, committed)
+    _agree("lambda", rerun, committed, committed["lambda_systematic"])
+    _agree("lambda_displacement", rerun, committed, committed["lambda_displacement_systematic"])
+    assert rerun["lambda"]["value"] > 3.0  # REPORT: 5.05 d, several grain sizes
+
+
+@pytest.mark.validate
+def test_claim_6_mu_w_at_equal_h_on_the_64_degree_mu_w_0_6_point(tmp_path):
+    """Claim 6 (mu_w and lambda at the same h): the 64-degree mu_w = 0.6 point, whose h
+    matches the committed 64-degree mu_w = 1 point within 0.4 d (REPORT)."""
+    rerun, committed = _rerun("ladder-mu_w0.6", 64.0, tmp_path)
+    for name in ("h", "phi0"):
+        _agree(name, rerun, committed)
+    _agree("lambda", rerun, committed, committed["lambda_systematic"])
