@@ -16,7 +16,8 @@ Writes into --out:
                  weighted by lambda's statistical error, and by it and the window
                  systematic in quadrature; errors scaled by sqrt(chi2/dof) where that
                  exceeds 1), l_nu vs tan(theta)
-  figures/       fig2_solid_fraction_*, fig3_velocity_*, fig4a_lambda_vs_h,
+  figures/       fig2_solid_fraction_* (phi vs y - y0, l_nu vs tan theta inset),
+                 fig3_velocity_* (V_x semi-log and linear vs y - y0), fig4a_lambda_vs_h,
                  fig4b_lambda_vs_h, fig5_mu_of_i, thickness_vs_theta, decay_length_*
 """
 
@@ -259,6 +260,47 @@ def _pair(mu_g: float, mu_w: float) -> str:
     return f"mu_g{mu_g:g}_mu_w{mu_w:g}"
 
 
+def _paper_profiles(series, part: pd.DataFrame, rel: pd.DataFrame, mu_g, mu_w, out: Path):
+    """The paper's Fig. 2 (phi against depth below the free surface, y - y0, with l_nu vs
+    tan(theta) and its line in an inset) and Fig. 3 (V_x semi-log against y - y0, linear
+    in an inset) for one friction pair."""
+    colors = plots._colors(len(series))
+    fig, (ax,) = _figure(size=(5.5, 5.0))
+    inset = ax.inset_axes((0.58, 0.1, 0.38, 0.32))
+    for s, color in zip(series, colors, strict=True):
+        t, y0 = s.profiles, s.value("y0")
+        ax.plot(t[s.phi_column], t["y"] - y0, "-", lw=1.0, color=color, label=s.label)
+    ax.set(xlabel=r"$\phi$", ylabel=r"$(y - y_0)/d$", ylim=(-40, 15), xlim=(0, 1.0))
+    ax.legend(loc="upper left", fontsize="x-small", frameon=False)
+    tan = np.tan(np.radians(part["theta"]))
+    inset.errorbar(tan, part["l_nu"], yerr=part["l_nu_err"], fmt="o", ms=3, color="k")
+    r = rel[(rel["relation"] == "l_nu_vs_tan_theta") & np.isclose(rel["mu_g"], mu_g)
+            & np.isclose(rel["mu_w"], mu_w) & (rel["reading"] == "default")]  # fmt: skip
+    if len(r) and np.isfinite(r.iloc[0].get("slope", math.nan)):
+        r = r.iloc[0]
+        xs = np.linspace(r["x_min"], r["x_max"], 20)
+        inset.plot(xs, r["slope"] * xs + r["intercept"], "-", lw=0.8, color="k")
+        inset.set_title(rf"$l_\nu = {r['slope']:.2f}\,\tan\theta {r['intercept']:+.2f}$",
+                        fontsize="x-small")  # fmt: skip
+    inset.set_xlabel(r"$\tan\theta$", fontsize="x-small")
+    inset.set_ylabel(r"$l_\nu/d$", fontsize="x-small")
+    inset.tick_params(labelsize="x-small")
+    fig.suptitle(rf"Fig. 2: $\mu_g = {mu_g:g}$, $\mu_w = {mu_w:g}$")
+    _save(fig, out, f"fig2_solid_fraction_{_pair(mu_g, mu_w)}")
+    fig, (ax, inset) = _figure(2, size=(4.5, 5.0))
+    for s, color in zip(series, colors, strict=True):
+        t, y0 = s.profiles, s.value("y0")
+        ok = t["vx"] > 0
+        ax.plot(t["vx"][ok], (t["y"] - y0)[ok], "-", lw=1.0, color=color, label=s.label)
+        inset.plot(t["vx"], t["y"] - y0, "-", lw=0.8, color=color)
+    ax.set(xscale="log", xlabel=r"$V_x/\sqrt{gd}$", ylabel=r"$(y - y_0)/d$", xlim=(1e-6, 20),
+           ylim=(-100, 15))  # fmt: skip
+    ax.legend(loc="upper left", fontsize="x-small", frameon=False)
+    inset.set(ylim=(-40, 15), xlabel=r"$V_x/\sqrt{gd}$", ylabel=r"$(y - y_0)/d$")
+    fig.suptitle(rf"Fig. 3: $\mu_g = {mu_g:g}$, $\mu_w = {mu_w:g}$")
+    _save(fig, out, f"fig3_velocity_{_pair(mu_g, mu_w)}")
+
+
 def figures(table: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out: Path):
     notes: list[str] = []
     base = table[(table["status"].isin(FLOWING)) & (table["reading"] == "default")]
@@ -272,7 +314,9 @@ def figures(table: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out
         for s, color in zip(series, plots._colors(len(series)), strict=True):
             t = s.profiles
             if "decay_length" in t:
-                ok = np.isfinite(t["decay_length"]) & (t["decay_length"] < 50)
+                # only where the local slope is measured (relative error below a half)
+                ok = (np.isfinite(t["decay_length"]) & (t["decay_length"] < 50)
+                      & (t["decay_length_err"] < 0.5 * t["decay_length"].abs()))  # fmt: skip
                 c.errorbar(t["decay_length"][ok], t["y"][ok], xerr=t["decay_length_err"][ok],
                            fmt=".-", ms=3, lw=0.8, elinewidth=0.5, color=color,
                            label=s.label)  # fmt: skip
@@ -288,6 +332,7 @@ def figures(table: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out
 
         ax.xaxis.set_minor_formatter(NullFormatter())
         _save(fig, out, f"mu_of_i_{_pair(mu_g, mu_w)}")
+        _paper_profiles(series, part, rel, mu_g, mu_w, out)
     # Fig. 4 (a) mu_g = 0.3, series in mu_w; (b) mu_w = 1, series in mu_g; lambda against
     # both thicknesses.
     panels = (("fig4a", "mu_g", 0.3, "mu_w"), ("fig4b", "mu_w", 1.0, "mu_g"))
