@@ -18,7 +18,8 @@ Writes into --out:
                  exceeds 1), l_nu vs tan(theta)
   figures/       fig2_solid_fraction_* (phi vs y - y0, l_nu vs tan theta inset),
                  fig3_velocity_* (V_x semi-log and linear vs y - y0), fig4a_lambda_vs_h,
-                 fig4b_lambda_vs_h, fig5_mu_of_i, thickness_vs_theta, decay_length_*
+                 fig4b_lambda_vs_h, mu_of_i_* (Fig. 5), thickness_vs_theta,
+                 profiles_* (phi, V_x and the local decay length against y)
 """
 
 from __future__ import annotations
