@@ -230,3 +230,31 @@ def test_creep_systematics_is_small_for_one_exponential_and_large_for_two():
     assert double.systematic > 1.0
     failed = fits.FitResult("creep", False, reason="x")
     assert fits.creep_systematics(y, v, None, failed) is None
+
+
+def test_upper_creep_window_takes_the_first_decades_below_the_flow():
+    # Below a flowing layer (V_x = 1 at the surface y_s = 40) the creep has lambda = 2 d
+    # for its first three decades, then 8 d down to the bed: the upper rule over two
+    # decades sees only the 2 d part and spans 2 ln(10) lambda of depth; the longest-run
+    # rule mixes both.
+    y = np.arange(0.25, 45, 0.5)
+    y_c = 30.0  # where V_x = 2% of the surface value
+    y_b = y_c - 3 * np.log(10) * 2.0  # three decades of lambda = 2 below y_c
+    rise = np.log(50.0) / 10.0  # V_x = 1 at y = 40, 2% of it at y_c
+    log_v = np.where(y >= y_c, np.log(0.02) + (y - y_c) * rise, np.log(0.02) + (y - y_c) / 2)
+    log_v = np.where(y < y_b, np.log(0.02) + (y_b - y_c) / 2.0 + (y - y_b) / 8.0, log_v)
+    v = np.exp(log_v)
+    err = 0.02 * v
+    window = fits.upper_creep_window(y, v, err, y_surface=40.0)
+    assert window is not None
+    lo, hi = window
+    assert hi < y_c and hi >= y_c - 0.5
+    assert lo == pytest.approx(y_c - 2 * np.log(10) * 2.0, abs=0.5)
+    upper = fits.fit_creep(y, v, err, window=window)
+    assert upper["lambda"].value == pytest.approx(2.0, rel=1e-6)
+    longest = fits.fit_creep(y, v, err, y_surface=40.0)
+    assert longest["lambda"].value > 2.5  # the deep 8 d part pulls the default rule up
+    # Fewer decades, a shorter window; a profile with no creep zone gives None.
+    lo1, _ = fits.upper_creep_window(y, v, err, y_surface=40.0, decades=1.0)
+    assert lo1 == pytest.approx(y_c - np.log(10) * 2.0, abs=0.5)
+    assert fits.upper_creep_window(y, np.ones_like(y), None, y_surface=40.0) is None

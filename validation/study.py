@@ -96,7 +96,44 @@ def point_row(path: Path) -> dict | None:
     row["flow_rate"], row["flow_rate_err"] = _flow_rate(path / "monitor.csv", averaging)
     row["surface_temperature"] = _surface_temperature(path / "profiles.csv", row["y0"])
     row["dilation_width"] = _dilation_width(path / "profiles.csv", row["phi0"], doc)
+    row["creep_reaches_bed"] = _creep_reaches_bed(path / "profiles.csv", row["y0"])
+    upper = _upper_creep(path / "profiles.csv", row["y0"])
+    row["lambda_upper"], row["lambda_upper_err"] = upper[:2]
+    row["creep_upper_lo"], row["creep_upper_hi"] = upper[2]
     return row
+
+
+BED_CHECK_HEIGHT = 5.0  # d above the floor
+BED_CHECK_FRACTION = 1e-4  # of V_x at the free surface: two decades below the creep top
+
+
+def _creep_reaches_bed(path: Path, y0: float) -> bool | None:
+    """True when V_x 5 d above the floor is still above 1e-4 of its surface value: the
+    creep has not decayed before the bed, whose rigid rows then set its lower part (the
+    pile is too shallow for this flow)."""
+    if not path.exists() or not math.isfinite(y0):
+        return None
+    t = pd.read_csv(path)
+    near_bed = float(np.interp(BED_CHECK_HEIGHT, t["y"], t["vx"]))
+    return bool(near_bed > BED_CHECK_FRACTION * float(np.interp(y0, t["y"], t["vx"])))
+
+
+def _upper_creep(path: Path, y0: float):
+    """lambda over the top of the creep zone (fits.upper_creep_window: V_x from 2% of its
+    surface value down two decades, right under the flowing layer): the second reading of
+    the creep window, next to the tool's longest-run rule."""
+    nan = (math.nan, math.nan, (math.nan, math.nan))
+    if not path.exists() or not math.isfinite(y0):
+        return nan
+    t = pd.read_csv(path)
+    y, vx, err = t["y"].to_numpy(), t["vx"].to_numpy(), t["vx_err"].to_numpy()
+    window = fits.upper_creep_window(y, vx, err, y_surface=y0)
+    if window is None:
+        return nan
+    fit = fits.fit_creep(y, vx, err, window=window)
+    if not fit.ok:
+        return nan
+    return fit["lambda"].value, fit["lambda"].stderr, window
 
 
 # What a ladder varies: a point whose sweep also varies anything else is a test of a
@@ -206,12 +243,22 @@ def relations(table: pd.DataFrame) -> pd.DataFrame:
             ("lambda_displacement_vs_h", "h", "lambda_displacement",
              "lambda_displacement" + t, weights),
         ]  # fmt: skip
-    fits_to_make.append(("l_nu_vs_tan_theta", "tan_theta", "l_nu", "l_nu_err", "statistical"))
+    fits_to_make += [
+        ("lambda_upper_vs_h", "h", "lambda_upper", "lambda_upper_err", "statistical"),
+        ("lambda_upper_vs_h_velocity", "h_velocity", "lambda_upper", "lambda_upper_err",
+         "statistical"),
+        ("l_nu_vs_tan_theta", "tan_theta", "l_nu", "l_nu_err", "statistical"),
+    ]  # fmt: skip
+    # A pile too shallow for its creep zone (the creep still fast at the bed) has no
+    # lambda of its own: its l_nu counts, its lambda does not.
+    deep_enough = ~flowing["creep_reaches_bed"].fillna(False).astype(bool)
     for (mu_g, mu_w, read), part in flowing.groupby(["mu_g", "mu_w", "reading"]):
         if len(part) < 2:  # a single test of a reading: no line (its row is in points)
             continue
         for name, x, y, err, weights in fits_to_make:
             good = part[np.isfinite(part[x]) & np.isfinite(part[y]) & (part[err] > 0)]
+            if y != "l_nu":
+                good = good[deep_enough.loc[good.index]]
             fit = fits.fit_line(good[x], good[y], good[err])
             row = {"relation": name, "mu_g": mu_g, "mu_w": mu_w, "reading": read,
                    "weights": weights, "gap": float(part["gap"].iloc[0]),
@@ -334,32 +381,44 @@ def figures(table: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out
         ax.xaxis.set_minor_formatter(NullFormatter())
         _save(fig, out, f"mu_of_i_{_pair(mu_g, mu_w)}")
         _paper_profiles(series, part, rel, mu_g, mu_w, out)
-    # Fig. 4 (a) mu_g = 0.3, series in mu_w; (b) mu_w = 1, series in mu_g; lambda against
-    # both thicknesses.
+    # Fig. 4 (a) mu_g = 0.3, series in mu_w; (b) mu_w = 1, series in mu_g. Columns: lambda
+    # against both thicknesses; rows: both readings of the creep window (the tool's
+    # longest run, with its window systematic in the error bars; the top two decades).
+    # Open symbols: points whose creep reaches the bed (not in the lines).
     panels = (("fig4a", "mu_g", 0.3, "mu_w"), ("fig4b", "mu_w", 1.0, "mu_g"))
+    readings = (("lambda", "longest run (tool's rule)"), ("lambda_upper", "top two decades"))
     for tag, fixed, value, other in panels:
         part = base[np.isclose(base[fixed], value)]
-        fig, axes = _figure(2)
-        for (key, sub), color in zip(part.groupby(other), plots._colors(part[other].nunique()),
-                                     strict=False):  # fmt: skip
-            for ax, x in zip(axes, ("h", "h_velocity"), strict=True):
-                good = sub[np.isfinite(sub[x]) & np.isfinite(sub["lambda"])]
-                total = np.hypot(good["lambda_err"], good["lambda_sys"].fillna(0))
-                ax.errorbar(good[x], good["lambda"], yerr=total, xerr=good[f"{x}_err"].fillna(0),
-                            fmt="o", ms=4, capsize=2, color=color,
-                            label=rf"$\mu_{other[-1]} = {key:g}$")  # fmt: skip
-                r = rel[(rel["relation"] == ("lambda_vs_" + x)) & np.isclose(rel[fixed], value)
-                        & np.isclose(rel[other], key) & (rel["reading"] == "default")
-                        & (rel["weights"] == "statistical")]  # fmt: skip
-                if len(r) and np.isfinite(r.iloc[0].get("slope", math.nan)):
-                    r = r.iloc[0]
-                    xs = np.linspace(r["x_min"], r["x_max"], 20)
-                    ax.plot(xs, r["slope"] * xs + r["intercept"], "-", lw=1, color=color)
+        fig = Figure(figsize=(11, 9), layout="constrained")
+        FigureCanvasAgg(fig)
+        grid = fig.subplots(2, 2)
+        groups = part.groupby(other)
+        for (key, sub), color in zip(groups, plots._colors(groups.ngroups), strict=False):
+            bed = sub["creep_reaches_bed"].fillna(False).astype(bool)
+            for (lam, _), axes in zip(readings, grid, strict=True):
+                for ax, x in zip(axes, ("h", "h_velocity"), strict=True):
+                    err = (np.hypot(sub["lambda_err"], sub["lambda_sys"].fillna(0))
+                           if lam == "lambda" else sub["lambda_upper_err"])  # fmt: skip
+                    for mask, face in ((~bed, color), (bed, "none")):
+                        ax.errorbar(sub[x][mask], sub[lam][mask], yerr=err[mask],
+                                    xerr=sub[f"{x}_err"][mask].fillna(0), fmt="o", ms=4,
+                                    capsize=2, color=color, mfc=face,
+                                    label=rf"$\mu_{other[-1]} = {key:g}$" if face is color
+                                    else None)  # fmt: skip
+                    r = rel[(rel["relation"] == f"{lam}_vs_{x}") & np.isclose(rel[fixed], value)
+                            & np.isclose(rel[other], key) & (rel["reading"] == "default")
+                            & (rel["weights"] == "statistical")]  # fmt: skip
+                    if len(r) and np.isfinite(r.iloc[0].get("slope", math.nan)):
+                        r = r.iloc[0]
+                        xs = np.linspace(r["x_min"], r["x_max"], 20)
+                        ax.plot(xs, r["slope"] * xs + r["intercept"], "-", lw=1, color=color)
         xlabels = ("h = 2 l_nu (tanh of phi) / d", "h_v (from V_x) / d")
-        for ax, xl in zip(axes, xlabels, strict=True):
-            ax.set(xlabel=xl, ylabel=r"$\lambda$ / d", title=rf"$\mu_{fixed[-1]} = {value:g}$")
-            if ax.get_legend_handles_labels()[0]:
-                ax.legend(fontsize="small", frameon=False)
+        for (_, name), axes in zip(readings, grid, strict=True):
+            for ax, xl in zip(axes, xlabels, strict=True):
+                ax.set(xlabel=xl, ylabel=r"$\lambda$ / d",
+                       title=rf"$\mu_{fixed[-1]} = {value:g}$; creep window: {name}")  # fmt: skip
+                if ax.get_legend_handles_labels()[0]:
+                    ax.legend(fontsize="small", frameon=False)
         _save(fig, out, f"{tag}_lambda_vs_h")
     fig, axes = _figure(2)
     pairs = base.groupby(["mu_g", "mu_w"])

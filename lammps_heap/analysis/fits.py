@@ -267,6 +267,42 @@ def creep_window(
     return float(y[best[0]]), float(y[best[1] - 1])
 
 
+def upper_creep_window(
+    y: np.ndarray,
+    vx: np.ndarray,
+    vx_err: np.ndarray | None,
+    y_surface: float | None = None,
+    decades: float = 2.0,
+    y_min: float = BED_LAYERS,
+) -> tuple[float, float] | None:
+    """The top of the creep zone: the contiguous run of bins just below the dense flowing
+    layer over which V_x falls by ``decades`` decades, from 2% of V_x at the free surface
+    (or of the largest V_x) down to 2% x 10^-decades of it, above the bed layers and the
+    noise floor (V_x > 2 standard errors). None if it has fewer than 4 points.
+
+    A second reading of "the creeping zone" (the paper gives no fit window): the same span
+    of V_x for every point, right under the flow, so that neither the bed nor the noise
+    floor of a slow deep creep enters lambda (:func:`creep_window` takes the longest run
+    instead, as deep as the data allow).
+    """
+    y, vx = np.asarray(y, float), np.asarray(vx, float)
+    err = np.zeros_like(vx) if vx_err is None else np.nan_to_num(np.asarray(vx_err, float))
+    v_ref = float(np.interp(y_surface, y, vx)) if y_surface is not None else float(np.nanmax(vx))
+    top = CREEP_TOP_FRACTION * v_ref
+    ok = (y >= y_min) & (vx > NOISE_FLOOR_SIGMAS * err) & (vx < top) & (vx > top * 10**-decades)
+    if y_surface is not None:
+        ok &= y < y_surface
+    inside = np.nonzero(ok)[0]
+    if len(inside) < MIN_POINTS:
+        return None
+    hi = lo = int(inside[-1])
+    while lo - 1 >= 0 and ok[lo - 1]:
+        lo -= 1
+    if hi - lo + 1 < MIN_POINTS:
+        return None
+    return float(y[lo]), float(y[hi])
+
+
 def fit_creep(
     y: np.ndarray,
     vx: np.ndarray,
