@@ -92,6 +92,7 @@ def point_row(path: Path) -> dict | None:
     row["bed_largest_gap"] = (summary.get("bed") or {}).get("largest_gap")
     timings = summary.get("timings") or {}
     row["wall_time_h"] = timings.get("wall_time_s", math.nan) / 3600
+    row["core_h"] = _core_hours(path / "run.log")
     row["steps_per_s"] = timings.get("steps_per_s", math.nan)
     row["flow_rate"], row["flow_rate_err"] = _flow_rate(path / "monitor.csv", averaging)
     row["surface_temperature"] = _surface_temperature(path / "profiles.csv", row["y0"])
@@ -101,6 +102,30 @@ def point_row(path: Path) -> dict | None:
     row["lambda_upper"], row["lambda_upper_err"] = upper[:2]
     row["creep_upper_lo"], row["creep_upper_hi"] = upper[2]
     return row
+
+
+def _core_hours(run_log: Path) -> float:
+    """What the point cost in all its processes (one core each), from run.log: the timed
+    stages ("stage S: N steps in T s"), plus, for a stage cut by an interruption
+    ("stage S: from step A" ... "resumed at step B"), its B - A steps at the point's mean
+    speed (the time after the last checkpoint is lost and not counted)."""
+    if not run_log.exists():
+        return math.nan
+    seconds, steps, lost = 0.0, 0, 0
+    started: int | None = None
+    for line in run_log.read_text().splitlines():
+        words = line.split()
+        if "steps in" in line and words[2] == "stage":
+            n, t = int(words[4]), float(words[7])
+            seconds, steps, started = seconds + t, steps + n, None
+        elif len(words) > 6 and words[2] == "stage" and words[4] == "from":
+            started = int(words[6].rstrip(","))
+        elif len(words) > 5 and words[2] == "resumed" and started is not None:
+            lost += int(words[5]) - started
+            started = None
+    if not steps:
+        return math.nan
+    return (seconds + lost * seconds / steps) / 3600
 
 
 BED_CHECK_HEIGHT = 5.0  # d above the floor
@@ -465,7 +490,7 @@ def markdown_tables(table: pd.DataFrame, rel: pd.DataFrame) -> str:
             f"{_fmt(r['h'], r['h_err'])} | {_fmt(r['h_velocity'])} | {lam} | "
             f"{_fmt(r['lambda_displacement'], r['lambda_displacement_err'])} | "
             f"{_fmt(r['flow_rate'], r['flow_rate_err'])} | {_fmt(r['surface_temperature'])} | "
-            f"{r['lambda_drift'] or '-'} | {_fmt(r['wall_time_h'], digits=2)} |"
+            f"{r['lambda_drift'] or '-'} | {_fmt(r['core_h'], digits=2)} |"
         )
     lines += ["", "| relation | mu_g | mu_w | reading | weights | points | slope | intercept | "
               "chi2/dof | x range |", "|" + " --- |" * 10]  # fmt: skip
@@ -507,7 +532,7 @@ def main(argv: list[str] | None = None) -> int:
     cols = ["store", "theta", "mu_g", "mu_w", "gap", "count", "status", "phi0", "h", "h_err",
             "h_velocity", "lambda", "lambda_err", "lambda_sys", "lambda_displacement",
             "lambda_displacement_err", "dilation_width", "flow_rate", "surface_temperature",
-            "wall_time_h"]  # fmt: skip
+            "core_h"]  # fmt: skip
     with pd.option_context("display.width", 200, "display.max_columns", 30):
         print(table[[c for c in cols if c in table]].to_string(index=False, float_format="%.3g"))
         print(rel.to_string(index=False, float_format="%.3g"))
