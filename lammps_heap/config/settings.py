@@ -344,15 +344,29 @@ class Output:
     bin_width: thickness of the profile bins along y, in d.
     dump_every: steps between per-grain snapshots from the tilt on (0: none); the exact
         disc-area solid fraction and the displacement velocity are built from them.
+    contacts: also write, at the same steps, every contact (contacts.dump: the two grains,
+        the branch vector, the full contact force) and each grain's total force and
+        sidewall and floor contacts in grains.dump, for kernel coarse graining
+        (``lammps-heap analyze --coarse-grain``; docs, "Coarse graining"). Needs
+        dump_every > 0. About 0.3 MB per snapshot per 1000 grains.
     """
 
     bin_width: float = 0.5
     dump_every: int = 50_000
+    contacts: bool = False
 
     def __post_init__(self) -> None:
         _require(self.bin_width > 0, "output.bin_width", self.bin_width, "must be > 0")
         _require(self.dump_every >= 0, "output.dump_every", self.dump_every, "must be >= 0")
         _require_steps("output.dump_every", self.dump_every)
+        _require(
+            isinstance(self.contacts, bool), "output.contacts", self.contacts,
+            "must be true or false",
+        )  # fmt: skip
+        _require(
+            not (self.contacts and self.dump_every == 0), "output.contacts", self.contacts,
+            "needs output.dump_every > 0 (contacts are written with the snapshots)",
+        )  # fmt: skip
 
 
 STEADY_MODES = ("detect", "fixed")

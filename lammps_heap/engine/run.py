@@ -470,6 +470,7 @@ class HeapRun:
                 "monitor": rundir.MONITOR,
                 "steady": rundir.STEADY,
                 "dump": "grains.dump",
+                "contacts": "contacts.dump",
                 "final_dump": "final.dump",
                 "final_restart": "final.restart",
                 "state": rundir.STATE,
@@ -526,8 +527,8 @@ def _lammps_version() -> str:
 # --------------------------------------------------------------------- entry points
 KNOWN_FILES = (
     rundir.SUMMARY, rundir.STATE, rundir.CONFIG, rundir.DECK, rundir.MONITOR, rundir.STEADY,
-    rundir.RUN_LOG, "log.lammps", "profiles.dat", "series.dat", "grains.dump", "final.dump",
-    "final.restart", "restart.a.lmp", "restart.b.lmp", "analysis.json", "profiles.csv",
+    rundir.RUN_LOG, "log.lammps", "profiles.dat", "series.dat", "grains.dump", "contacts.dump",
+    "final.dump", "final.restart", "restart.a.lmp", "restart.b.lmp", "analysis.json", "profiles.csv",
     *rundir.FIGURE_FILES,
 )  # fmt: skip
 

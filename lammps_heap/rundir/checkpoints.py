@@ -1,6 +1,6 @@
 """Checkpoints and their records, and the step-blocked output files a resume cuts back.
 
-LAMMPS's own output files (series.dat, profiles.dat, grains.dump) are made of blocks, one
+LAMMPS's own output files (series.dat, profiles.dat, grains.dump, contacts.dump) are made of blocks, one
 per output step (lammps_heap.outputs.split_blocks); when a run resumes from a checkpoint
 at step S, the blocks after S are dropped from the old files and the new blocks appended,
 so the result is what a straight run would have written.
@@ -23,7 +23,12 @@ from lammps_heap.errors import RunDirError
 from lammps_heap.outputs import split_blocks
 from lammps_heap.rundir.files import STATE, atomic_write_json, atomic_write_text, read_json
 
-BLOCK_FILES = {"series.dat": "ave_time", "profiles.dat": "ave_chunk", "grains.dump": "dump"}
+BLOCK_FILES = {
+    "series.dat": "ave_time",
+    "profiles.dat": "ave_chunk",
+    "grains.dump": "dump",
+    "contacts.dump": "dump",  # dump local: the same frame layout (ITEM: NUMBER OF ENTRIES)
+}
 OLD_SUFFIX = ".before-resume"
 
 
