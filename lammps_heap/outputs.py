@@ -21,6 +21,10 @@ Readers, and why these:
 - ave/chunk and ave/time files: the block splitter below, because a resume needs the raw
   lines of each block to cut a file back to a step, and the tables are read from those same
   blocks (``lammps.formats.AvgChunkFile`` would be a second parser of the same format).
+- per-contact dumps (``dump local`` of ``compute property/local`` and ``compute
+  pair/local``, written with output.contacts): the block splitter and one numpy parse of
+  each frame's rows (MDAnalysis reads atoms, not local entries); 150 frames of 2500
+  contacts take about 1 s.
 - logs: ``lammps.formats.LogFile``, which collects a log's ERROR lines.
 """
 
@@ -191,6 +195,40 @@ def read_snapshots(path: str | Path, first_step: int, last_step: int) -> list[pd
             frame.attrs["step"] = step
             frames.append(frame)
     return frames
+
+
+# ------------------------------------------------------------------ contacts
+# The columns of contacts.dump (templates/heap.lmp.j2, output.contacts), in order after
+# ``index``: the two grains, the branch vector x_i - x_j (minimum image), the normal and
+# the tangential parts of the force on grain i.
+CONTACT_COLUMNS = ("id_i", "id_j", "bx", "by", "bz", "fnx", "fny", "fnz", "ftx", "fty", "ftz")
+
+
+def iter_contacts(path: str | Path) -> Iterator[tuple[int, pd.DataFrame]]:
+    """Frames of a contacts.dump (``dump local``): (timestep, table with
+    :data:`CONTACT_COLUMNS`, one row per contact). A last frame cut short is left out."""
+    from lammps_heap.errors import AnalysisError
+
+    path = Path(path)
+    _, blocks = split_blocks(path.read_text(), "dump")
+    for step, block in blocks:
+        names = block[8].split()[2:]
+        if len(names) != 1 + len(CONTACT_COLUMNS):
+            raise AnalysisError(
+                f"{path}: step {step} has columns {names}, not the contact dump's "
+                f"index + {len(CONTACT_COLUMNS)}"
+            )
+        rows = block[9:]
+        values = np.array(" ".join(rows).split(), dtype=float).reshape(len(rows), len(names))
+        frame = pd.DataFrame(values[:, 1:], columns=list(CONTACT_COLUMNS))
+        frame["id_i"] = frame["id_i"].round().astype(np.int64)
+        frame["id_j"] = frame["id_j"].round().astype(np.int64)
+        yield step, frame
+
+
+def read_contacts(path: str | Path, first_step: int, last_step: int) -> dict[int, pd.DataFrame]:
+    """Contact frames of a contacts.dump with first_step < step <= last_step, by step."""
+    return {s: f for s, f in iter_contacts(path) if first_step < s <= last_step}
 
 
 # ------------------------------------------------------------------ logs

@@ -528,8 +528,8 @@ def _lammps_version() -> str:
 KNOWN_FILES = (
     rundir.SUMMARY, rundir.STATE, rundir.CONFIG, rundir.DECK, rundir.MONITOR, rundir.STEADY,
     rundir.RUN_LOG, "log.lammps", "profiles.dat", "series.dat", "grains.dump", "contacts.dump",
-    "final.dump", "final.restart", "restart.a.lmp", "restart.b.lmp", "analysis.json", "profiles.csv",
-    *rundir.FIGURE_FILES,
+    "final.dump", "final.restart", "restart.a.lmp", "restart.b.lmp", "analysis.json",
+    "profiles.csv", "profiles_cg.csv", *rundir.FIGURE_FILES,
 )  # fmt: skip
 
 

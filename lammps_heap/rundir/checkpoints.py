@@ -1,9 +1,9 @@
 """Checkpoints and their records, and the step-blocked output files a resume cuts back.
 
-LAMMPS's own output files (series.dat, profiles.dat, grains.dump, contacts.dump) are made of blocks, one
-per output step (lammps_heap.outputs.split_blocks); when a run resumes from a checkpoint
-at step S, the blocks after S are dropped from the old files and the new blocks appended,
-so the result is what a straight run would have written.
+LAMMPS's own output files (series.dat, profiles.dat, grains.dump, contacts.dump) are made
+of blocks, one per output step (lammps_heap.outputs.split_blocks); when a run resumes from
+a checkpoint at step S, the blocks after S are dropped from the old files and the new
+blocks appended, so the result is what a straight run would have written.
 
 Each checkpoint has a record beside it (checkpoint.STEP.json: where the run was, and the
 checkpoint's size and sha256), so a resume can tell a damaged checkpoint from a good one
