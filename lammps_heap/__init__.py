@@ -41,6 +41,8 @@ _API = {
     "write_deck": _DECK,
     "RunSummary": _RUNDIR,
     "Analysis": _ANALYSIS,
+    "CoarseAnalysis": _ANALYSIS,
+    "Kernel": _ANALYSIS,
     "Sweep": "lammps_heap.sweep.grid",
     "load_sweep": "lammps_heap.sweep.grid",
     "SweepReport": "lammps_heap.sweep.execution",
@@ -79,10 +81,12 @@ _API = {
 __all__ = [
     "Analysis",
     "AnalysisError",
+    "CoarseAnalysis",
     "ConfigError",
     "DeckError",
     "Estimate",
     "FitResult",
+    "Kernel",
     "LammpsHeapError",
     "ProfileSeries",
     "RunDirError",
@@ -121,6 +125,7 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:  # pragma: no cover - the names the lazy loader gives
+    from lammps_heap.analysis import CoarseAnalysis, Kernel
     from lammps_heap.analysis.fits import Estimate, FitResult
     from lammps_heap.api import (
         Analysis,

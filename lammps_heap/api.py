@@ -28,7 +28,13 @@ from pathlib import Path
 import pandas as pd
 
 from lammps_heap import engine, rundir
-from lammps_heap.analysis import Analysis, analyze_run_dir, analyze_table, read_profile_table
+from lammps_heap.analysis import (
+    Analysis,
+    Kernel,
+    analyze_run_dir,
+    analyze_table,
+    read_profile_table,
+)
 from lammps_heap.config import Overrides, SimulationConfig, load_config
 from lammps_heap.deck import explain, render_deck, write_deck
 from lammps_heap.errors import ConfigError, LammpsHeapError
@@ -60,6 +66,7 @@ logger = logging.getLogger(__name__)
 
 __all__ = [
     "Analysis",
+    "Kernel",
     "LammpsHeapError",
     "ProfileSeries",
     "RunFigures",
@@ -141,20 +148,29 @@ def analyze(
     *,
     creep_window: tuple[float, float] | None = None,
     write: bool = True,
+    coarse_grain: Kernel | bool = False,
 ) -> Analysis:
     """Profiles and the paper's fits of a run directory, a CSV profile table (columns y,
     phi, vx and optionally vx_err, phi_err, mu, inertial_number) or a DataFrame with those
     columns. ``creep_window`` (y_min, y_max in d) overrides the creep zone's rule. A run
-    directory gets analysis.json and profiles.csv written into it unless ``write=False``."""
+    directory gets analysis.json and profiles.csv written into it unless ``write=False``.
+    ``coarse_grain``: a :class:`Kernel` (or True: the default Gaussian, w = 0.5 d) also
+    fits kernel coarse-grained profiles of a run directory made with output.contacts =
+    true (``result.coarse``, side by side with the binned fits; profiles_cg.csv)."""
+    kernel = Kernel() if coarse_grain is True else (coarse_grain or None)
     if isinstance(source, pd.DataFrame):
+        if kernel is not None:
+            raise ConfigError("coarse_grain", "table", "needs a run directory, not a table")
         return analyze_table(source, source="table", creep_window=creep_window)
     path = Path(source)
     if path.is_dir():
-        result = analyze_run_dir(path, creep_window=creep_window)
+        result = analyze_run_dir(path, creep_window=creep_window, kernel=kernel)
         if write:
             result.save(path)
         return result
     if path.is_file():
+        if kernel is not None:
+            raise ConfigError("coarse_grain", str(path), "needs a run directory, not a table")
         table = read_profile_table(path)
         return analyze_table(table, source=str(path), creep_window=creep_window)
     raise ConfigError("source", str(path), "no such run directory or CSV file")

@@ -135,10 +135,16 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                 "--creep-window", f"{lo:g} {hi:g}", "needs Y_MIN < Y_MAX, both finite (y in d)"
             )
         window = (lo, hi)
+    if args.width is not None and not args.coarse_grain:
+        raise ConfigError("--width", str(args.width), "is the kernel width of --coarse-grain")
+    width = an.coarse_grain.DEFAULT_WIDTH if args.width is None else args.width
+    kernel = an.Kernel(args.kernel, width) if args.coarse_grain else None
     if path.is_dir():
-        result = an.analyze_run_dir(path, creep_window=window)
+        result = an.analyze_run_dir(path, creep_window=window, kernel=kernel)
         an.write_analysis(result, path)
     elif path.is_file():
+        if kernel is not None:
+            raise ConfigError("--coarse-grain", str(path), "needs a run directory, not a table")
         table = an.read_profile_table(path)
         result = an.analyze_table(table, source=str(path), creep_window=window)
     else:
@@ -279,6 +285,26 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         metavar=("Y_MIN", "Y_MAX"),
         help="fit the creep zone over this y range instead of the rule's window",
+    )
+    analyze.add_argument(
+        "--coarse-grain",
+        action="store_true",
+        help="also fit kernel coarse-grained profiles (a run made with output.contacts = "
+        "true), side by side with the binned ones",
+    )
+    analyze.add_argument(
+        "--width",
+        type=float,
+        default=None,
+        metavar="W",
+        help="kernel width w (its standard deviation), d (default 0.5: "
+        "lammps_heap.analysis.coarse_grain.DEFAULT_WIDTH)",
+    )
+    analyze.add_argument(
+        "--kernel",
+        choices=("gaussian", "lucy"),
+        default="gaussian",
+        help="coarse-graining kernel (default gaussian, cut at 3w)",
     )
     analyze.set_defaults(func=cmd_analyze)
 

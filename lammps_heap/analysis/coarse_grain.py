@@ -64,6 +64,7 @@ from lammps_heap.config import contact
 from lammps_heap.errors import AnalysisError
 
 KERNELS = ("gaussian", "lucy")
+DEFAULT_WIDTH = 0.5  # d: the kernel's standard deviation unless told otherwise
 GAUSSIAN_CUT = 3.0  # the Gaussian is cut at 3 w
 LUCY_RANGE = math.sqrt(10.5)  # c / w: the Lucy kernel of standard deviation w
 DISC_SLICE = 0.05  # d: the thickest slice of the exact disc fraction under the kernel
@@ -77,7 +78,7 @@ class Kernel:
     """A one-dimensional coarse-graining kernel of standard deviation ``width`` (d)."""
 
     name: str = "gaussian"
-    width: float = 0.5
+    width: float = DEFAULT_WIDTH
 
     def __post_init__(self) -> None:
         if self.name not in KERNELS:

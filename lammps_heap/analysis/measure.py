@@ -20,13 +20,23 @@ import pandas as pd
 
 from lammps_heap import rundir
 from lammps_heap.analysis import fits
-from lammps_heap.analysis.profiles import Cell, MomentumBalance, build_profiles, momentum_balance
+from lammps_heap.analysis.coarse_grain import ContactLaw, Kernel, coarse_grain
+from lammps_heap.analysis.profiles import (
+    Cell,
+    MomentumBalance,
+    Profiles,
+    build_profiles,
+    derive_rheology,
+    momentum_balance,
+)
 from lammps_heap.config import SimulationConfig, contact, load_config
 from lammps_heap.errors import AnalysisError, RunDirError
-from lammps_heap.outputs import read_ave_chunk, read_snapshots
+from lammps_heap.outputs import read_ave_chunk, read_contacts, read_snapshots
 
 ANALYSIS = "analysis.json"
 PROFILES_CSV = "profiles.csv"
+PROFILES_CG_CSV = "profiles_cg.csv"  # the coarse-grained profiles (analyze --coarse-grain)
+CONTACTS_DUMP = "contacts.dump"
 DRIFT_PARTS = 3  # successive parts of the averaging window for the drift check
 DECAY_SPAN = 4.0  # d: sliding window of the local decay length of V_x (about 8 bins)
 # The headline quantities: name -> (the fit that gives it, its parameter there).
@@ -53,31 +63,10 @@ FIT_FIELDS = {
 BALANCE_COLUMNS = ("sigma_xy_predicted", "sigma_yy_predicted")
 
 
-@dataclass(frozen=True)
-class Analysis:
-    """Profiles and fits of one run or one table.
-
-    ``phi_column`` says which solid fraction the tanh fit used: ``phi_disc`` (exact disc
-    areas from snapshots), ``phi_disc_centre`` (discs counted at their centres) or ``phi``
-    (a user table's own).
-    """
-
-    source: str
-    profiles: pd.DataFrame
-    phi_column: str
-    solid_fraction: fits.FitResult
-    flowing: fits.FitResult
-    creep: fits.FitResult
-    mu_of_i: fits.FitResult
-    balance: MomentumBalance | None = None
-    systematics: fits.CreepSystematics | None = None
-    creep_displacement: fits.FitResult | None = None
-    systematics_displacement: fits.CreepSystematics | None = None
-    drift: tuple[dict[str, Any], ...] = ()
-    window: tuple[int, int] | None = None
-    n_blocks: int = 0
-    n_snapshots: int = 0
-    notes: tuple[str, ...] = field(default_factory=tuple)
+class FitAccess:
+    """The headline quantities of an object holding the paper's fits as fields
+    (solid_fraction, flowing, creep, mu_of_i, creep_displacement): :class:`Analysis` and
+    :class:`CoarseAnalysis`."""
 
     # ------------------------------------------------------------------ values
     def fit(self, name: str) -> fits.FitResult | None:
@@ -116,6 +105,47 @@ class Analysis:
         """Every headline quantity (None where its fit failed)."""
         return {name: self.estimate(name) for name in QUANTITIES}
 
+
+@dataclass(frozen=True)
+class Analysis(FitAccess):
+    """Profiles and fits of one run or one table.
+
+    ``phi_column`` says which solid fraction the tanh fit used: ``phi_disc`` (exact disc
+    areas from snapshots), ``phi_disc_centre`` (discs counted at their centres) or ``phi``
+    (a user table's own).
+    """
+
+    source: str
+    profiles: pd.DataFrame
+    phi_column: str
+    solid_fraction: fits.FitResult
+    flowing: fits.FitResult
+    creep: fits.FitResult
+    mu_of_i: fits.FitResult
+    balance: MomentumBalance | None = None
+    systematics: fits.CreepSystematics | None = None
+    creep_displacement: fits.FitResult | None = None
+    systematics_displacement: fits.CreepSystematics | None = None
+    drift: tuple[dict[str, Any], ...] = ()
+    window: tuple[int, int] | None = None
+    n_blocks: int = 0
+    n_snapshots: int = 0
+    notes: tuple[str, ...] = field(default_factory=tuple)
+    coarse: CoarseAnalysis | None = None  # the same fits on coarse-grained profiles
+
+    def side(self, profiles: str = "binned") -> FitAccess:
+        """The fits of the binned profiles (``binned``, this object) or of the coarse-
+        grained ones (``coarse_grained``; AnalysisError when not made)."""
+        if profiles == "binned":
+            return self
+        if profiles == "coarse_grained":
+            if self.coarse is None:
+                raise AnalysisError(
+                    f"{self.source}: no coarse-grained analysis (analyze --coarse-grain)"
+                )
+            return self.coarse
+        raise AnalysisError(f"profiles must be binned or coarse_grained, not {profiles!r}")
+
     # ------------------------------------------------------------------ files
     @classmethod
     def load(cls, run_dir: str | Path) -> Analysis:
@@ -130,33 +160,36 @@ class Analysis:
             profiles = pd.read_csv(run_dir / PROFILES_CSV)
         except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
             raise RunDirError(str(run_dir), f"{PROFILES_CSV} cannot be read ({exc})") from None
-        return cls.from_dict(doc, profiles)
+        coarse_table = None
+        if isinstance(doc.get("coarse_grained"), dict) and (run_dir / PROFILES_CG_CSV).exists():
+            coarse_table = pd.read_csv(run_dir / PROFILES_CG_CSV)
+        return cls.from_dict(doc, profiles, coarse_table)
 
     def save(self, run_dir: str | Path) -> None:
         """Write analysis.json and profiles.csv into ``run_dir`` (:func:`write_analysis`)."""
         write_analysis(self, run_dir)
 
     @classmethod
-    def from_dict(cls, doc: dict[str, Any], profiles: pd.DataFrame | None = None) -> Analysis:
+    def from_dict(
+        cls,
+        doc: dict[str, Any],
+        profiles: pd.DataFrame | None = None,
+        coarse_profiles: pd.DataFrame | None = None,
+    ) -> Analysis:
         """An analysis from its JSON document (:meth:`to_dict`) and its profiles table
-        (profiles.csv; its momentum-balance columns go back into ``balance``)."""
+        (profiles.csv; its momentum-balance columns go back into ``balance``), and the
+        coarse-grained table (profiles_cg.csv) when there is one."""
         table = profiles if profiles is not None else pd.DataFrame({"y": []})
         stored = doc.get("fits") or {}
 
         def fit(name: str, label: str) -> fits.FitResult:
             return _fit_from_dict(label, stored.get(name))
 
-        balance = None
-        mb = doc.get("momentum_balance")
-        if isinstance(mb, dict):
-            cols = ["y", "sigma_xy", "sigma_xy_predicted", "sigma_yy", "sigma_yy_predicted"]
-            bal_table = table[[c for c in cols if c in table]].copy()
-            balance = MomentumBalance(
-                table=bal_table, **{k: _float(mb.get(k)) for k in (
-                    "residual_xy", "residual_yy", "mean_ratio_xy", "mean_ratio_yy",
-                    "wall_share_x", "wall_share_y")},
-                smooth=_float(mb.get("smooth")),
-            )  # fmt: skip
+        balance = _balance_from_dict(doc.get("momentum_balance"), table)
+        cg_doc = doc.get("coarse_grained")
+        coarse = (
+            CoarseAnalysis.from_dict(cg_doc, coarse_profiles) if isinstance(cg_doc, dict) else None
+        )
         disp = stored.get("creep_displacement")
         window = doc.get("window")
         return cls(
@@ -176,60 +209,210 @@ class Analysis:
             n_blocks=int(doc.get("n_blocks") or 0),
             n_snapshots=int(doc.get("n_snapshots") or 0),
             notes=tuple(doc.get("notes") or ()),
+            coarse=coarse,
         )
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON document of ``analyze --json``: every headline number as
         {"value", "stderr"} (null with a "reason" when its fit could not be made)."""
 
-        def est(result: fits.FitResult, name: str) -> dict[str, Any]:
-            if result.ok and name in result.params:
-                e = result.params[name]
-                return {"value": _num(e.value), "stderr": _num(e.stderr)}
-            return {"value": None, "stderr": None, "reason": result.reason}
-
-        out: dict[str, Any] = {"source": self.source}
-        for name in ("phi0", "y0", "l_nu", "h"):
-            out[name] = est(self.solid_fraction, name)
-        out["lambda"] = est(self.creep, "lambda")
-        out["creep_window"] = list(self.creep.window) if self.creep.window else None
-        sys_ = self.systematics
-        out["lambda_systematic"] = _num(sys_.systematic) if sys_ is not None else None
-        out["creep_systematics"] = sys_.to_dict() if sys_ is not None else None
-        disp = self.creep_displacement
-        if disp is None:
-            disp = fits.FitResult("creep", False, reason="no displacements (too few snapshots)")
-        out["lambda_displacement"] = est(disp, "lambda")
-        out["creep_displacement_window"] = list(disp.window) if disp.window else None
-        sys_d = self.systematics_displacement
-        out["lambda_displacement_systematic"] = _num(sys_d.systematic) if sys_d else None
-        out["h_velocity"] = est(self.flowing, "h_v")
-        for name in ("mu_s", "mu_2", "I0"):
-            out[name] = est(self.mu_of_i, name)
-        out["fits"] = {
-            "solid_fraction": self.solid_fraction.to_dict(),
-            "flowing_thickness": self.flowing.to_dict(),
-            "creep": self.creep.to_dict(),
-            "creep_displacement": disp.to_dict(),
-            "mu_of_i": self.mu_of_i.to_dict(),
-        }
+        out: dict[str, Any] = {"source": self.source, **_headline(self)}
         out["phi_column"] = self.phi_column
         if self.balance is not None:
-            b = self.balance
-            out["momentum_balance"] = {
-                "residual_xy": _num(b.residual_xy),
-                "residual_yy": _num(b.residual_yy),
-                "mean_ratio_xy": _num(b.mean_ratio_xy),
-                "mean_ratio_yy": _num(b.mean_ratio_yy),
-                "wall_share_x": _num(b.wall_share_x),
-                "wall_share_y": _num(b.wall_share_y),
-                "smooth": b.smooth,
-            }
+            out["momentum_balance"] = _balance_to_dict(self.balance)
+        if self.coarse is not None:
+            out["coarse_grained"] = self.coarse.to_dict()
         out["drift"] = list(self.drift)
         out["window"] = list(self.window) if self.window else None
         out["n_blocks"], out["n_snapshots"] = self.n_blocks, self.n_snapshots
         out["notes"] = list(self.notes)
         return json.loads(json.dumps(out, default=_num))
+
+
+def _headline(a: Analysis | CoarseAnalysis) -> dict[str, Any]:
+    """The headline numbers of a set of fits, each {"value", "stderr"} (null with a
+    "reason" when its fit could not be made), the creep windows and the fits."""
+
+    def est(result: fits.FitResult, name: str) -> dict[str, Any]:
+        if result.ok and name in result.params:
+            e = result.params[name]
+            return {"value": _num(e.value), "stderr": _num(e.stderr)}
+        return {"value": None, "stderr": None, "reason": result.reason}
+
+    out: dict[str, Any] = {}
+    for name in ("phi0", "y0", "l_nu", "h"):
+        out[name] = est(a.solid_fraction, name)
+    out["lambda"] = est(a.creep, "lambda")
+    out["creep_window"] = list(a.creep.window) if a.creep.window else None
+    sys_ = a.systematics
+    out["lambda_systematic"] = _num(sys_.systematic) if sys_ is not None else None
+    out["creep_systematics"] = sys_.to_dict() if sys_ is not None else None
+    disp = a.creep_displacement
+    if disp is None:
+        disp = fits.FitResult("creep", False, reason="no displacements (too few snapshots)")
+    out["lambda_displacement"] = est(disp, "lambda")
+    out["creep_displacement_window"] = list(disp.window) if disp.window else None
+    sys_d = a.systematics_displacement
+    out["lambda_displacement_systematic"] = _num(sys_d.systematic) if sys_d else None
+    out["h_velocity"] = est(a.flowing, "h_v")
+    for name in ("mu_s", "mu_2", "I0"):
+        out[name] = est(a.mu_of_i, name)
+    out["fits"] = {
+        "solid_fraction": a.solid_fraction.to_dict(),
+        "flowing_thickness": a.flowing.to_dict(),
+        "creep": a.creep.to_dict(),
+        "creep_displacement": disp.to_dict(),
+        "mu_of_i": a.mu_of_i.to_dict(),
+    }
+    return out
+
+
+_BALANCE_NUMBERS = (
+    "residual_xy", "residual_yy", "mean_ratio_xy", "mean_ratio_yy", "wall_share_x",
+    "wall_share_y",
+)  # fmt: skip
+
+
+def _balance_to_dict(b: MomentumBalance) -> dict[str, Any]:
+    return {**{k: _num(getattr(b, k)) for k in _BALANCE_NUMBERS}, "smooth": b.smooth}
+
+
+def _balance_from_dict(mb: Any, table: pd.DataFrame) -> MomentumBalance | None:
+    """A stored momentum balance: its numbers, and its columns from the profiles table."""
+    if not isinstance(mb, dict):
+        return None
+    cols = ["y", "sigma_xy", "sigma_xy_predicted", "sigma_yy", "sigma_yy_predicted"]
+    return MomentumBalance(
+        table=table[[c for c in cols if c in table]].copy(),
+        **{k: _float(mb.get(k)) for k in _BALANCE_NUMBERS},
+        smooth=_float(mb.get("smooth")),
+    )
+
+
+@dataclass(frozen=True)
+class CoarseAnalysis(FitAccess):
+    """The paper's fits on kernel coarse-grained profiles (lammps_heap.analysis.coarse_grain)
+    of a run's averaging window, made beside the binned ones (``Analysis.coarse``).
+
+    ``profiles``: one row per depth (the binned profiles' y), the binned profiles' column
+    names (phi_disc, vx, sigma_xy, mu, inertial_number, ...) with their errors.
+    ``balance``: the momentum balance of the coarse-grained stresses, smoothed over 2 d as
+    the binned one; ``balance_per_bin`` and ``binned_balance_per_bin``: both without any
+    smoothing (depth by depth), over the same range (bed layers to the binned y0).
+    ``seconds``: the time the coarse graining took (frames and contacts per second).
+    """
+
+    kernel: Kernel
+    profiles: pd.DataFrame
+    solid_fraction: fits.FitResult
+    flowing: fits.FitResult
+    creep: fits.FitResult
+    mu_of_i: fits.FitResult
+    balance: MomentumBalance | None = None
+    balance_per_bin: MomentumBalance | None = None
+    binned_balance_per_bin: MomentumBalance | None = None
+    systematics: fits.CreepSystematics | None = None
+    n_frames: int = 0
+    n_contacts: int = 0
+    seconds: float = math.nan
+    creep_displacement: fits.FitResult | None = None
+    systematics_displacement: fits.CreepSystematics | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``coarse_grained`` part of analysis.json."""
+        out: dict[str, Any] = {
+            "kernel": self.kernel.name, "width": self.kernel.width,
+            "n_frames": self.n_frames, "n_contacts": self.n_contacts,
+            "seconds": _num(self.seconds),
+            **_headline(self), "phi_column": "phi_disc",
+        }  # fmt: skip
+        for name in ("balance", "balance_per_bin", "binned_balance_per_bin"):
+            b = getattr(self, name)
+            key = name.replace("balance", "momentum_balance")
+            out[key] = _balance_to_dict(b) if b is not None else None
+        return out
+
+    @classmethod
+    def from_dict(cls, doc: dict[str, Any], profiles: pd.DataFrame | None) -> CoarseAnalysis:
+        """The coarse-grained analysis as stored (:meth:`to_dict`, profiles_cg.csv)."""
+        table = profiles if profiles is not None else pd.DataFrame({"y": []})
+        stored = doc.get("fits") or {}
+        return cls(
+            kernel=Kernel(str(doc.get("kernel", "gaussian")), float(doc.get("width", 0.5))),
+            profiles=table.drop(columns=[c for c in BALANCE_COLUMNS if c in table]),
+            solid_fraction=_fit_from_dict("solid_fraction", stored.get("solid_fraction")),
+            flowing=_fit_from_dict("flowing_thickness", stored.get("flowing_thickness")),
+            creep=_fit_from_dict("creep", stored.get("creep")),
+            mu_of_i=_fit_from_dict("mu_of_i", stored.get("mu_of_i")),
+            balance=_balance_from_dict(doc.get("momentum_balance"), table),
+            balance_per_bin=_balance_from_dict(doc.get("momentum_balance_per_bin"), table),
+            binned_balance_per_bin=_balance_from_dict(
+                doc.get("binned_momentum_balance_per_bin"), pd.DataFrame({"y": []})
+            ),
+            systematics=_systematics_from_dict(doc.get("creep_systematics")),
+            n_frames=int(doc.get("n_frames") or 0),
+            n_contacts=int(doc.get("n_contacts") or 0),
+            seconds=_float(doc.get("seconds")),
+        )
+
+
+def coarse_analysis(
+    snapshots: list[pd.DataFrame],
+    contacts: dict[int, pd.DataFrame],
+    config: SimulationConfig,
+    binned: Profiles,
+    kernel: Kernel,
+    y_surface: float | None,
+    creep_window: tuple[float, float] | None = None,
+) -> CoarseAnalysis:
+    """Coarse-grain a window's snapshots and contacts on the binned profiles' depths, and
+    make the same fits and momentum balance as for the binned profiles. ``y_surface``: the
+    binned free surface y0, the top of the balance range of both (None: the CG fit's)."""
+    import time
+
+    cell = cell_of(config)
+    m = config.material
+    law = ContactLaw(m.k_n, m.restitution, m.mu_g, config.protocol.timestep, config.geometry.length)
+    y = binned.table["y"].to_numpy()
+    start = time.perf_counter()
+    cg = coarse_grain(snapshots, contacts, y, kernel, cell.length, cell.gap, law)
+    seconds = time.perf_counter() - start
+    table = cg.table.copy()
+    derive_rheology(table, cell)
+    phi_fit, flowing, creep, mu_fit = fit_profiles(table, "phi_disc", creep_window)
+    top = y_surface if y_surface is not None else (phi_fit["y0"].value if phi_fit.ok else None)
+    window = binned.window
+    profiles = Profiles(table=table, window=window, n_blocks=cg.n_frames, n_snapshots=cg.n_frames)
+    balance = momentum_balance(profiles, cell, y_min=fits.BED_LAYERS, y_max=top)
+    per_bin = momentum_balance(profiles, cell, y_min=fits.BED_LAYERS, y_max=top, smooth=0.0)
+    binned_per_bin = momentum_balance(binned, cell, y_min=fits.BED_LAYERS, y_max=top, smooth=0.0)
+    table, systematics = creep_diagnostics(table, creep)
+    for col in BALANCE_COLUMNS:
+        table[col] = balance.table[col].to_numpy()
+    return CoarseAnalysis(
+        kernel=kernel, profiles=table, solid_fraction=phi_fit, flowing=flowing, creep=creep,
+        mu_of_i=mu_fit, balance=balance, balance_per_bin=per_bin,
+        binned_balance_per_bin=binned_per_bin, systematics=systematics,
+        n_frames=cg.n_frames, n_contacts=cg.n_contacts, seconds=seconds,
+    )  # fmt: skip
+
+
+def read_contact_window(
+    run_dir: Path, window: tuple[int, int], snapshots: list[pd.DataFrame]
+) -> dict[int, pd.DataFrame]:
+    """The contact frames of the averaging window, checked against the snapshots: the run
+    must have been made with output.contacts = true (contacts.dump and the snapshots' force
+    and wall columns)."""
+    path = run_dir / CONTACTS_DUMP
+    if not path.exists() or not snapshots or "f_sidewalls[1]" not in snapshots[0]:
+        raise AnalysisError(
+            f"{run_dir}: no per-contact output to coarse-grain ({CONTACTS_DUMP} and the "
+            "snapshots' force columns): run with output.contacts = true"
+        )
+    contacts = read_contacts(path, *window)
+    if not contacts:
+        raise AnalysisError(f"{run_dir}/{CONTACTS_DUMP} has no frame in the window {window}")
+    return contacts
 
 
 def _num(x: Any) -> Any:
@@ -394,9 +577,13 @@ def averaging_window(
 
 
 def analyze_run_dir(
-    run_dir: str | Path, creep_window: tuple[float, float] | None = None
+    run_dir: str | Path,
+    creep_window: tuple[float, float] | None = None,
+    kernel: Kernel | None = None,
 ) -> Analysis:
-    """Profiles, fits and momentum balance of a run directory's averaging window."""
+    """Profiles, fits and momentum balance of a run directory's averaging window; with a
+    ``kernel``, the same on kernel coarse-grained profiles too (``Analysis.coarse``; needs
+    a run made with output.contacts = true)."""
     run_dir = Path(run_dir)
     if not (run_dir / rundir.CONFIG).exists() or not (run_dir / "profiles.dat").exists():
         raise AnalysisError(
@@ -428,13 +615,19 @@ def analyze_run_dir(
     if creep_disp is not None:
         table, sys_disp = creep_diagnostics(table, creep_disp, "vx_disp")
     drift = window_drift(chunks, cell, window, snapshots, creep.window if creep.ok else None)
+    coarse = None
+    if kernel is not None:
+        contacts = read_contact_window(run_dir, window, snapshots)
+        coarse = coarse_analysis(
+            snapshots, contacts, config, profiles, kernel, y_surface, creep_window
+        )
     return Analysis(
         source=str(run_dir), profiles=table, phi_column=phi_column,
         solid_fraction=phi_fit, flowing=flowing, creep=creep, mu_of_i=mu_fit,
         balance=balance, systematics=systematics, creep_displacement=creep_disp,
         systematics_displacement=sys_disp, drift=drift, window=window,
         n_blocks=profiles.n_blocks,
-        n_snapshots=profiles.n_snapshots, notes=tuple(notes),
+        n_snapshots=profiles.n_snapshots, notes=tuple(notes), coarse=coarse,
     )  # fmt: skip
 
 
@@ -508,6 +701,9 @@ def write_analysis(analysis: Analysis, run_dir: str | Path) -> None:
         for col in ("sigma_xy_predicted", "sigma_yy_predicted"):
             table[col] = analysis.balance.table[col].to_numpy()
     rundir.atomic_write_text(run_dir / PROFILES_CSV, table.to_csv(index=False, float_format="%.8g"))
+    if analysis.coarse is not None:
+        text = analysis.coarse.profiles.to_csv(index=False, float_format="%.8g")
+        rundir.atomic_write_text(run_dir / PROFILES_CG_CSV, text)
 
 
 def format_report(analysis: Analysis) -> str:
@@ -564,8 +760,57 @@ def format_report(analysis: Analysis) -> str:
             f"  {'sidewalls carry':34s} {mb['wall_share_x']:.1%} of the weight along x, "
             f"{mb['wall_share_y']:.1%} along y",
         ]
+    if analysis.coarse is not None:
+        lines += _side_by_side(analysis, analysis.coarse)
     lines += [f"note: {n}" for n in analysis.notes]
     return "\n".join(lines) + "\n"
+
+
+SIDE_BY_SIDE = (
+    ("phi0", "phi0", ""), ("y0", "y0", "d"), ("l_nu", "l_nu", "d"), ("h = 2 l_nu", "h", "d"),
+    ("h_v", "h_velocity", "d"), ("lambda", "lambda", "d"), ("mu_s", "mu_s", ""),
+    ("mu_2", "mu_2", ""), ("I0", "I0", ""),
+)  # fmt: skip
+
+
+def _side_by_side(analysis: Analysis, coarse: CoarseAnalysis) -> list[str]:
+    """The fits of the binned and the coarse-grained profiles, one quantity a row."""
+    k = coarse.kernel
+    rate = (
+        f"; {coarse.n_frames / coarse.seconds:.3g} frames/s, "
+        f"{coarse.n_contacts / coarse.seconds:.3g} contacts/s"
+        if coarse.seconds > 0
+        else ""
+    )
+    lines = [
+        f"coarse-grained profiles: {k.name} kernel, w = {k.width:g} d, "
+        f"{coarse.n_frames} frames, {coarse.n_contacts} contacts{rate}",
+        f"  {'quantity':22s} {'binned':>22s} {'coarse-grained':>22s}",
+    ]
+
+    def cell(side: FitAccess, key: str, unit: str) -> str:
+        e = side.estimate(key)
+        if e is None:
+            return "-"
+        return f"{e.value:.4g} +- {e.stderr:.2g} {unit}".rstrip()
+
+    for label, key, unit in SIDE_BY_SIDE:
+        lines.append(
+            f"  {label:22s} {cell(analysis, key, unit):>22s} {cell(coarse, key, unit):>22s}"
+        )
+    pairs = (
+        ("balance residual xy", analysis.balance, coarse.balance, "residual_xy", "2 d"),
+        ("balance residual yy", analysis.balance, coarse.balance, "residual_yy", "2 d"),
+        ("  per depth, xy", coarse.binned_balance_per_bin, coarse.balance_per_bin,
+         "residual_xy", "none"),
+        ("  per depth, yy", coarse.binned_balance_per_bin, coarse.balance_per_bin,
+         "residual_yy", "none"),
+    )  # fmt: skip
+    for label, binned, cg, attr, smooth in pairs:
+        b = f"{getattr(binned, attr):.3g}" if binned is not None else "-"
+        c = f"{getattr(cg, attr):.3g}" if cg is not None else "-"
+        lines.append(f"  {label:22s} {b:>22s} {c:>22s}   (smoothing {smooth})")
+    return lines
 
 
 # Columns of a profile table that must hold finite numbers, and those that are standard

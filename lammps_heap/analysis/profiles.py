@@ -223,13 +223,14 @@ def build_profiles(
         moved = displacement_velocity(snapshots, edges, cell.length, cell.timestep)
         if moved is not None:
             table["vx_disp"], table["vx_disp_err"] = moved
-    _derive(table, cell)
+    derive_rheology(table, cell)
     return Profiles(table=table, window=(lo, hi), n_blocks=len(blocks["coord"]), n_snapshots=n_snap)
 
 
-def _derive(t: pd.DataFrame, cell: Cell) -> None:
-    """P, tau, mu = tau/P, gamma_dot = dV_x/dy, I = gamma_dot d / sqrt(P/rho_s),
-    mu_w,eff = -<f_x>/<f_n> at the sidewalls; errors propagated to first order."""
+def derive_rheology(t: pd.DataFrame, cell: Cell) -> None:
+    """Add P, tau, mu = tau/P, gamma_dot = dV_x/dy, I = gamma_dot d / sqrt(P/rho_s) and
+    mu_w,eff = -<f_x>/<f_n> at the sidewalls to a profile table (in place; binned or
+    coarse-grained columns alike); errors propagated to first order."""
     y = t["y"].to_numpy()
     t["pressure"], t["pressure_err"] = -t["sigma_yy"], t["sigma_yy_err"]
     t["tau"], t["tau_err"] = t["sigma_xy"], t["sigma_xy_err"]
