@@ -69,3 +69,64 @@ def test_dumped_contact_forces_sum_to_each_grains_total_force(contact_run):
     bed_ids = set(snapshots[-1]["id"][snapshots[-1]["type"] == cg.BED_TYPE])
     last = contacts[snapshots[-1].attrs["step"]]
     assert last["id_i"].isin(bed_ids).any() or last["id_j"].isin(bed_ids).any()
+
+
+@pytest.fixture(scope="module")
+def contact_run_dir(tmp_path_factory):
+    """A tiny run directory made by the engine with per-contact output."""
+    from lammps_heap import engine
+
+    out = tmp_path_factory.mktemp("cg") / "run"
+    config = load_config(
+        TINY,
+        ["steady.mode=fixed", "protocol.average_steps=40000", "output.contacts=true",
+         "output.dump_every=4000"],
+    )  # fmt: skip
+    summary = engine.run_point(config, out, quiet=True, reporters=[])
+    assert summary["status"] == "done"
+    return out
+
+
+def test_analyze_coarse_grain_gives_the_same_fits_side_by_side_and_stores_them(
+    contact_run_dir, capsys
+):
+    import json
+
+    import lammps_heap as lh
+    from lammps_heap import cli
+
+    assert cli.main(["analyze", str(contact_run_dir), "--coarse-grain", "--width", "0.4",
+                     "--json"]) == 0  # fmt: skip
+    doc = json.loads(capsys.readouterr().out)
+    cg_doc = doc["coarse_grained"]
+    assert cg_doc["kernel"] == "gaussian" and cg_doc["width"] == 0.4
+    assert cg_doc["n_frames"] == 10 and cg_doc["n_contacts"] > 100
+    for key in ("phi0", "h", "lambda", "mu_s", "I0", "momentum_balance"):
+        assert key in cg_doc and key in doc  # the same headline numbers on both sides
+    for key in ("momentum_balance_per_bin", "binned_momentum_balance_per_bin"):
+        assert cg_doc[key]["smooth"] == 0.0 and cg_doc[key]["residual_xy"] is not None
+    # the bulk disc fraction is the same quantity either way
+    assert cg_doc["phi0"]["value"] == pytest.approx(doc["phi0"]["value"], abs=0.03)
+    stored = lh.load_analysis(contact_run_dir)
+    assert stored.coarse is not None and stored.coarse.kernel == lh.Kernel("gaussian", 0.4)
+    assert stored.coarse.value("phi0") == pytest.approx(cg_doc["phi0"]["value"])
+    assert stored.side("coarse_grained").value("h") == stored.coarse.value("h")
+    assert "sigma_xy" in stored.coarse.profiles and "inertial_number" in stored.coarse.profiles
+    assert cli.main(["analyze", str(contact_run_dir), "--coarse-grain"]) == 0
+    report = capsys.readouterr().out
+    assert "coarse-grained profiles: gaussian kernel, w = 0.5 d, 10 frames" in report
+    assert "per depth, xy" in report
+
+
+def test_coarse_grain_of_a_run_without_contacts_says_what_is_missing(contact_run_dir, tmp_path):
+    import shutil
+
+    from lammps_heap.analysis import Kernel, analyze_run_dir
+    from lammps_heap.errors import AnalysisError
+
+    copy = tmp_path / "run"
+    shutil.copytree(contact_run_dir, copy)
+    (copy / "contacts.dump").unlink()
+    with pytest.raises(AnalysisError, match=r"output\.contacts = true"):
+        analyze_run_dir(copy, kernel=Kernel())
+    assert analyze_run_dir(copy).coarse is None  # the binned analysis needs no contacts

@@ -268,7 +268,9 @@ class MomentumBalance:
 
     sigma_xy(y) = integral from y to the top of (rho g_x + f_wall,x) dy'
     sigma_yy(y) = integral from y to the top of (rho g_y + f_wall,y) dy'  (g_y < 0)
-    (steady, fully developed flow; f_wall the sidewall force per volume).
+    (steady, fully developed flow; f_wall the sidewall force per volume, plus the bed's
+    force per volume f_bed where the profiles have it: coarse-grained profiles, which
+    treat the frozen bed as a boundary, lammps_heap.analysis.coarse_grain).
 
     residual_*: the largest |measured - predicted| between y_min and the free surface,
         both averaged over ``smooth`` d (per-grain binning of the virial layers the stress
@@ -304,9 +306,12 @@ def momentum_balance(
 
     rho = t["mass_density"].to_numpy()
     fx, fy = t["wall_fx"].to_numpy(), t["wall_fy"].to_numpy()
+    # coarse-grained profiles treat the bed as a boundary: its force density is known
+    bx, by = (t[c].to_numpy() if c in t else np.zeros_like(rho) for c in ("bed_fx", "bed_fy"))
     out = pd.DataFrame({
-        "y": t["y"], "sigma_xy": t["sigma_xy"], "sigma_xy_predicted": from_top(rho * gx + fx),
-        "sigma_yy": t["sigma_yy"], "sigma_yy_predicted": from_top(rho * gy + fy),
+        "y": t["y"], "sigma_xy": t["sigma_xy"],
+        "sigma_xy_predicted": from_top(rho * gx + fx + bx),
+        "sigma_yy": t["sigma_yy"], "sigma_yy_predicted": from_top(rho * gy + fy + by),
     })  # fmt: skip
     y = out["y"].to_numpy()
     inside = (y >= y_min) & (y <= (y_max if y_max is not None else y.max()))
