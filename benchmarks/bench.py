@@ -4,6 +4,7 @@
     python benchmarks/bench.py wrapper  [--steps N]                 lammps-heap run vs lmp -in
     python benchmarks/bench.py instructions [--steps N]             the kernels under callgrind
     python benchmarks/bench.py analysis                             reading and fitting a run
+    python benchmarks/bench.py coarse-grain [--run-dir DIR] [--width W]  kernel coarse graining
     python benchmarks/bench.py sweep                                quick sweep, 1 vs 2 workers
 
 The machines are shared and noisy, so every figure is a ratio against a baseline measured
@@ -344,6 +345,86 @@ def bench_analysis() -> dict:
             "snapshot_read_s": read_s, "us_per_grain": read_s / grains * 1e6}  # fmt: skip
 
 
+# ------------------------------------------------------------------ coarse graining
+def bench_coarse_grain(run_dir: Path | None, width: float) -> dict:
+    """Kernel coarse graining of a run made with output.contacts = true: reading the
+    window's snapshots and contacts, the per-frame fields (frames and contacts per second),
+    the window averages with errors, and the whole analyze --coarse-grain. Without
+    --run-dir, a short 1000-grain run is made in benchmarks/work/cg-run (a few minutes)."""
+    import numpy as np
+
+    from lammps_heap.analysis import coarse_grain as cg
+    from lammps_heap.analysis import measure
+    from lammps_heap.config import load_config
+    from lammps_heap.outputs import read_snapshots
+
+    if run_dir is None:
+        run_dir = WORK / "cg-run"
+        if not (run_dir / "contacts.dump").exists():
+            from lammps_heap import engine
+
+            settings = [
+                "grains.count=1000", "protocol.settle_steps=100000",
+                "protocol.transient_steps=50000", "protocol.average_steps=200000",
+                "protocol.restart_every=0", "steady.mode=fixed", "output.dump_every=5000",
+                "output.contacts=true",
+            ]  # fmt: skip
+            config = load_config(None, settings)
+            engine.run_point(config, run_dir, force=True, quiet=True, reporters=[])
+    config = load_config(run_dir / "config.toml")
+    analysis = measure.analyze_run_dir(run_dir)
+    window = analysis.window
+    assert window is not None
+    t0 = time.perf_counter()
+    snapshots = read_snapshots(run_dir / "grains.dump", *window)
+    read_grains_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    contacts = measure.read_contact_window(run_dir, window, snapshots)
+    read_contacts_s = time.perf_counter() - t0
+    n_contacts = sum(len(c) for c in contacts.values())
+    m = config.material
+    law = cg.ContactLaw(m.k_n, m.restitution, m.mu_g, config.protocol.timestep,
+                        config.geometry.length)  # fmt: skip
+    y = analysis.profiles["y"].to_numpy()
+    kernel = cg.Kernel("gaussian", width)
+    t0 = time.perf_counter()
+    frames = [
+        cg.coarse_grain_frame(
+            s,
+            contacts[s.attrs["step"]],
+            y,
+            kernel,
+            config.geometry.length,
+            config.geometry.gap,
+            law,
+            s.attrs["step"],
+        )
+        for s in snapshots
+    ]
+    fields_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    cg.average_frames(frames, y, kernel, n_contacts)
+    average_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    measure.analyze_run_dir(run_dir, kernel=kernel)
+    analyze_s = time.perf_counter() - t0
+    out = {
+        "run_dir": str(run_dir), "width": width, "frames": len(frames),
+        "grains_per_frame": float(np.mean([len(s) for s in snapshots])),
+        "contacts_per_frame": n_contacts / len(frames), "depths": len(y),
+        "read_snapshots_s": read_grains_s, "read_contacts_s": read_contacts_s,
+        "fields_s": fields_s, "frames_per_s": len(frames) / fields_s,
+        "contacts_per_s": n_contacts / fields_s, "average_s": average_s,
+        "analyze_coarse_grain_s": analyze_s,
+    }  # fmt: skip
+    print(f"{len(frames)} frames of {out['grains_per_frame']:.0f} grains and "
+          f"{out['contacts_per_frame']:.0f} contacts on {len(y)} depths: fields "
+          f"{out['frames_per_s']:.1f} frames/s ({out['contacts_per_s']:.3g} contacts/s); "
+          f"reading {read_grains_s:.1f} s (snapshots) + {read_contacts_s:.1f} s (contacts); "
+          f"averaging {average_s:.1f} s; analyze --coarse-grain {analyze_s:.1f} s")  # fmt: skip
+    return out
+
+
 # ------------------------------------------------------------------ sweep scaling
 def bench_sweep() -> dict:
     """The quick sweep (examples/sweep-quick.toml) with 1 and with 2 workers."""
@@ -374,6 +455,9 @@ def main(argv: list[str] | None = None) -> int:
     w = sub.add_parser("wrapper")
     w.add_argument("--steps", type=int, default=200000)
     sub.add_parser("analysis")
+    c = sub.add_parser("coarse-grain")
+    c.add_argument("--run-dir", type=Path, default=None)
+    c.add_argument("--width", type=float, default=0.5)
     sub.add_parser("sweep")
     i = sub.add_parser("instructions")
     i.add_argument("--steps", type=int, default=4000)
@@ -391,6 +475,8 @@ def main(argv: list[str] | None = None) -> int:
         save("wrapper", bench_wrapper(args.steps))
     elif args.what == "analysis":
         save("analysis", bench_analysis())
+    elif args.what == "coarse-grain":
+        save("coarse-grain", bench_coarse_grain(args.run_dir, args.width))
     else:
         save("sweep", bench_sweep())
     return 0

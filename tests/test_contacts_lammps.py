@@ -130,3 +130,26 @@ def test_coarse_grain_of_a_run_without_contacts_says_what_is_missing(contact_run
     with pytest.raises(AnalysisError, match=r"output\.contacts = true"):
         analyze_run_dir(copy, kernel=Kernel())
     assert analyze_run_dir(copy).coarse is None  # the binned analysis needs no contacts
+
+
+def test_a_sweep_takes_its_fits_from_the_profiles_its_analysis_table_names(contact_run_dir):
+    from lammps_heap.errors import ConfigError
+    from lammps_heap.sweep import SweepAnalysis, analyse_point, sweep_from_dict
+
+    base = {"grains": {"count": 80}, "geometry": {"length": 10.0}}
+    sweep = sweep_from_dict({"base": base, "axes": {"protocol.theta": [30.0, 34.0]},
+                             "analysis": {"profiles": "coarse_grained", "width": 0.4}})  # fmt: skip
+    assert sweep.analysis == SweepAnalysis("coarse_grained", "gaussian", 0.4)
+    plain = sweep_from_dict({"base": base, "axes": {"protocol.theta": [30.0, 34.0]}})
+    assert plain.analysis.profiles == "binned"
+    assert plain.points[0].key == sweep.points[0].key  # not part of a point's identity
+    with pytest.raises(ConfigError, match=r"analysis\.profiles"):
+        sweep_from_dict({"base": base, "axes": {"protocol.theta": [30.0]},
+                         "analysis": {"profiles": "smoothed"}})  # fmt: skip
+    with pytest.raises(ConfigError, match=r"analysis\.kernal"):
+        sweep_from_dict({"base": base, "axes": {"protocol.theta": [30.0]},
+                         "analysis": {"kernal": "lucy"}})  # fmt: skip
+    analysis, reason = analyse_point(contact_run_dir, sweep.analysis)
+    assert reason == "" and analysis is not None and analysis.coarse is not None
+    assert analysis.coarse.kernel.width == 0.4
+    assert analysis.side("coarse_grained") is analysis.coarse and analysis.side() is analysis

@@ -437,7 +437,9 @@ def average_frames(
         fill = np.where(count > 0, np.where(seen, samples, 0.0).sum(0) / np.maximum(count, 1), 0)
         mean, err = mean_and_error(np.where(seen, samples, fill[None, :]))
         table[name] = mean if value is None else value
-        table[f"{name}_err"] = err
+        # an error needs at least two frames with a value there (a velocity where the
+        # kernel reaches grains in one frame only has none)
+        table[f"{name}_err"] = np.where(count >= 2, err, np.nan)
 
     for name in ("mass_density", "phi_disc"):
         put(name, stack[name])

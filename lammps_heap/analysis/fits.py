@@ -350,7 +350,10 @@ def local_decay_length(
         if sel.sum() < 3:
             continue
         ys, logv = y[sel] - yc, np.log(vx[sel])
-        line = weighted_line(ys, logv, None if err is None else err[sel] / vx[sel])
+        try:
+            line = weighted_line(ys, logv, None if err is None else err[sel] / vx[sel])
+        except np.linalg.LinAlgError:  # weights spanning more than float range
+            continue
         b = line.slope
         if b > 0:
             length[k] = 1.0 / b

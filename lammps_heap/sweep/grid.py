@@ -6,7 +6,9 @@ seeds, seed = base seed + replica index) and optionally a ``[[points]]`` list of
 of overrides. The points are the product of the ``[[points]]`` list (one empty point
 when there is none), the ``[axes]`` grid and the replicas; each is the base with the
 point's values applied as overrides (lammps_heap.config.overrides, as ``--set`` is).
-Every point's configuration is built and validated before anything runs.
+Every point's configuration is built and validated before anything runs. An optional
+``[analysis]`` table says which profiles the results take their fits from
+(:class:`SweepAnalysis`); it is not part of any point's configuration or hash.
 
 A point's hash is the first 12 hex digits of sha256 of the sorted JSON of its resolved
 configuration (``SimulationConfig.to_dict()``; after signac): it names the point's run
@@ -37,7 +39,8 @@ from lammps_heap.config.overrides import alternatives
 from lammps_heap.errors import ConfigError, did_you_mean
 
 REPLICAS = "replicas"
-SWEEP_TABLES = ("base", "axes", "points")
+SWEEP_TABLES = ("base", "axes", "points", "analysis")
+PROFILE_KINDS = ("binned", "coarse_grained")
 THETA, SEED = "protocol.theta", "protocol.seed"
 
 
@@ -68,13 +71,43 @@ class SweepPoint:
 
 
 @dataclass(frozen=True)
+class SweepAnalysis:
+    """Which fits a sweep's results take (the sweep file's ``[analysis]`` table).
+
+    profiles: ``binned`` (the default) or ``coarse_grained`` (kernel coarse-grained
+        profiles, lammps_heap.analysis.coarse_grain: the points must run with
+        ``output.contacts = true``); results.csv says which in its ``profiles`` column.
+    kernel, width: the coarse-graining kernel and its width w, d.
+    """
+
+    profiles: str = "binned"
+    kernel: str = "gaussian"
+    width: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.profiles not in PROFILE_KINDS:
+            raise ConfigError("analysis.profiles", self.profiles,
+                              f"must be one of {', '.join(PROFILE_KINDS)}")  # fmt: skip
+        if self.kernel not in ("gaussian", "lucy"):
+            raise ConfigError("analysis.kernel", self.kernel, "must be gaussian or lucy")
+        if (
+            isinstance(self.width, bool)
+            or not isinstance(self.width, int | float)
+            or not (self.width > 0)
+        ):
+            raise ConfigError("analysis.width", self.width, "must be a number > 0 (d)")
+
+
+@dataclass(frozen=True)
 class Sweep:
-    """A validated sweep: the names that vary (in order) and every point."""
+    """A validated sweep: the names that vary (in order), every point, and which fits its
+    results take (:class:`SweepAnalysis`)."""
 
     source: str
     axes: tuple[str, ...]
     replicas: int
     points: tuple[SweepPoint, ...]
+    analysis: SweepAnalysis = SweepAnalysis()
 
 
 def config_hash(config_dict: dict[str, Any]) -> str:
@@ -108,8 +141,16 @@ def sweep_from_dict(
     """Expand and validate a sweep given as a TOML-shaped dict (see the module doc)."""
     for name in data:
         if name not in SWEEP_TABLES:
-            rule = "unknown table; a sweep file has [base], [axes] and [[points]]"
+            rule = "unknown table; a sweep file has [base], [axes], [[points]] and [analysis]"
             raise ConfigError(name, "...", rule + did_you_mean(name, SWEEP_TABLES))
+    analysis_table = data.get("analysis", {})
+    if not isinstance(analysis_table, dict):
+        raise ConfigError("analysis", analysis_table, "must be a table (profiles, kernel, width)")
+    unknown = set(analysis_table) - {"profiles", "kernel", "width"}
+    if unknown:
+        raise ConfigError(f"analysis.{sorted(unknown)[0]}", "...",
+                          "unknown setting; [analysis] has profiles, kernel and width")  # fmt: skip
+    analysis = SweepAnalysis(**analysis_table)
     base = data.get("base", {})
     if not isinstance(base, dict):
         raise ConfigError("base", base, "must be a table holding a run configuration")
@@ -191,4 +232,7 @@ def sweep_from_dict(
             )  # fmt: skip
         seen[key] = point
         points.append(point)
-    return Sweep(source=source, axes=tuple(names), replicas=replicas, points=tuple(points))
+    return Sweep(
+        source=source, axes=tuple(names), replicas=replicas, points=tuple(points),
+        analysis=analysis,
+    )  # fmt: skip

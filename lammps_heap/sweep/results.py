@@ -27,9 +27,10 @@ import pandas as pd
 
 from lammps_heap import rundir
 from lammps_heap.analysis import Analysis, analyze_run_dir, fits
+from lammps_heap.analysis.measure import FitAccess
 from lammps_heap.analysis.stats import combine_replicas
 from lammps_heap.errors import ConfigError, LammpsHeapError, StoreError, spell
-from lammps_heap.sweep.grid import SEED, THETA, Sweep, SweepPoint
+from lammps_heap.sweep.grid import SEED, THETA, Sweep, SweepAnalysis, SweepPoint
 from lammps_heap.sweep.store import (
     FINISHED_OK,
     POINTS_DIR,
@@ -70,12 +71,18 @@ def _parameter_value(point: SweepPoint, name: str) -> Any:
     return point.values_dict.get(name)
 
 
-def analyse_point(run_dir: Path) -> tuple[Analysis | None, str]:
+def analyse_point(
+    run_dir: Path, settings: SweepAnalysis | None = None
+) -> tuple[Analysis | None, str]:
     """The analysis of a finished point: the stored one (analysis.json and profiles.csv)
-    when it is newer than summary.json, else computed and written; or None with the
-    reason it could not be made."""
-    from lammps_heap.analysis import ANALYSIS, PROFILES_CSV
+    when it is newer than summary.json (and holds the coarse-grained fits ``settings``
+    ask for), else computed and written; or None with the reason it could not be made."""
+    from lammps_heap.analysis import ANALYSIS, PROFILES_CSV, Kernel
 
+    settings = settings or SweepAnalysis()
+    kernel = (
+        Kernel(settings.kernel, settings.width) if settings.profiles == "coarse_grained" else None
+    )
     path = run_dir / ANALYSIS
     summary = run_dir / rundir.SUMMARY
     if (
@@ -84,18 +91,20 @@ def analyse_point(run_dir: Path) -> tuple[Analysis | None, str]:
         and (not summary.exists() or path.stat().st_mtime >= summary.stat().st_mtime)
     ):
         try:
-            return Analysis.load(run_dir), ""
+            stored = Analysis.load(run_dir)
+            if kernel is None or (stored.coarse is not None and stored.coarse.kernel == kernel):
+                return stored, ""
         except LammpsHeapError:
             pass  # damaged: analyse again
     try:
-        result = analyze_run_dir(run_dir)
+        result = analyze_run_dir(run_dir, kernel=kernel)
     except (LammpsHeapError, ValueError, KeyError) as exc:
         return None, f"analysis failed: {exc}"
     result.save(run_dir)
     return result, ""
 
 
-def _fit_reasons(analysis: Analysis) -> str:
+def _fit_reasons(analysis: FitAccess) -> str:
     by_reason: dict[str, list[str]] = {}
     for q in QUANTITIES:
         if analysis.estimate(q) is None:
@@ -105,7 +114,9 @@ def _fit_reasons(analysis: Analysis) -> str:
 
 def results_table(sweep: Sweep, out: Path) -> pd.DataFrame:
     """One row per point: hash, group, status, parameters, each quantity with its
-    standard error (``q``, ``q_err``; NaN where the fit failed) and a ``reason``."""
+    standard error (``q``, ``q_err``; NaN where the fit failed) and a ``reason``; the
+    ``profiles`` column says whose fits they are (``sweep.analysis.profiles``: binned or
+    coarse_grained)."""
     params = parameter_columns(sweep.axes)
     rows = []
     for point in sweep.points:
@@ -116,9 +127,13 @@ def results_table(sweep: Sweep, out: Path) -> pd.DataFrame:
                                "replica": point.replica}  # fmt: skip
         row.update({name: _parameter_value(point, name) for name in params})
         row["status"] = status
-        analysis, reason = None, ""
+        analysis: FitAccess | None = None
+        reason = ""
+        row["profiles"] = sweep.analysis.profiles
         if status in FINISHED_OK:
-            analysis, reason = analyse_point(path)
+            point_analysis, reason = analyse_point(path, sweep.analysis)
+            if point_analysis is not None:
+                analysis = point_analysis.side(sweep.analysis.profiles)
         elif status == "failed":
             summary = rundir.read_json(path / rundir.SUMMARY) or {}
             reason = f"run failed: {summary.get('lammps_message') or summary.get('message', '')}"
