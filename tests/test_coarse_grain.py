@@ -227,3 +227,24 @@ def test_coarse_grain_refuses_a_window_without_contact_frames():
     with pytest.raises(AnalysisError, match="no snapshot"):
         cg.coarse_grain([grains], {20: contacts_table([], [], np.zeros((0, 3)), np.zeros((0, 3)))},
                         np.linspace(0, 2, 5), cg.Kernel(), 5.0, GAP)  # fmt: skip
+
+
+def test_a_refined_grid_holds_the_profile_depths_and_gives_the_same_fields_there():
+    kernel = cg.Kernel("gaussian", 0.1)
+    assert cg.refinement(0.5, kernel) == 11 and cg.refinement(0.5, cg.Kernel("lucy", 0.5)) == 3
+    rng = np.random.default_rng(5)
+    grains = grains_table(rng.uniform(0, 6, 30), rng.uniform(0.5, 6, 30), v=(1.0, 0.0, 0.0))
+    grains.attrs["step"] = 1
+    y = np.arange(0.25, 7, 0.5)
+    coarse = cg.coarse_grain([grains], None, y, kernel, 6.0, GAP)
+    fine = cg.coarse_grain([grains], None, y, kernel, 6.0, GAP, refine=11)
+    assert fine.fine is not None and len(fine.fine) == 11 * len(y)
+    np.testing.assert_allclose(fine.fine["y"].to_numpy()[5::11], y)
+    np.testing.assert_allclose(fine.table["mass_density"], coarse.table["mass_density"])
+    np.testing.assert_allclose(fine.fine["mass_density"].to_numpy()[5::11],
+                               coarse.table["mass_density"])  # fmt: skip
+    # the fine grid integrates the mass that the coarse one aliases at w = 0.1 d
+    dy = fine.fine["y"].iloc[1] - fine.fine["y"].iloc[0]
+    assert fine.fine["mass_density"].sum() * dy == pytest.approx(30 / (6.0 * GAP), rel=1e-3)
+    with pytest.raises(AnalysisError, match="odd"):
+        cg.coarse_grain([grains], None, y, kernel, 6.0, GAP, refine=2)

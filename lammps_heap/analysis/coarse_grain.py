@@ -379,12 +379,22 @@ class CoarseProfiles:
     """Window-averaged coarse-grained profiles: ``table`` has one row per depth y and the
     binned profiles' column names (mass_density, phi_disc, vx, sigma_xy, ..., wall_fx)
     with a ``<name>_err`` standard error beside each, plus the parts of the stress
-    (``sigma_k_*`` kinetic, ``sigma_c_*`` contact) and the bed's force density."""
+    (``sigma_k_*`` kinetic, ``sigma_c_*`` contact) and the bed's force density.
+    ``fine``: the same fields (means only) on depths ``refine`` times closer, for
+    integrals such as the momentum balance when w is small against the depth spacing
+    (None when refine = 1)."""
 
     table: pd.DataFrame
     kernel: Kernel
     n_frames: int
     n_contacts: int  # contacts in all frames together
+    fine: pd.DataFrame | None = None
+
+
+def refinement(spacing: float, kernel: Kernel) -> int:
+    """The odd factor that makes depths ``spacing`` apart at most w/2 apart."""
+    k = max(1, math.ceil(spacing / (0.5 * kernel.width) - 1e-9))
+    return k if k % 2 else k + 1
 
 
 def coarse_grain(
@@ -395,10 +405,23 @@ def coarse_grain(
     length: float,
     gap: float,
     law: ContactLaw | None = None,
+    refine: int = 1,
 ) -> CoarseProfiles:
     """Coarse-grain each snapshot (its step in ``frame.attrs["step"]``) with the contacts
     of the same step, and average over the frames (errors: lammps_heap.analysis.stats).
-    Snapshots without a contact frame are left out when ``contacts`` is given."""
+    Snapshots without a contact frame are left out when ``contacts`` is given. With an
+    odd ``refine`` > 1 (evenly spaced ``y``), the fields are also computed on a grid
+    refine times finer that holds ``y`` (``CoarseProfiles.fine``, means only)."""
+    y = np.asarray(y, dtype=float)
+    if refine < 1 or refine % 2 == 0:
+        raise AnalysisError(f"refine must be an odd number >= 1, not {refine}")
+    if refine > 1:
+        spacing = (y[1] - y[0]) / refine
+        half = (refine - 1) // 2
+        grid = y[0] - half * spacing + spacing * np.arange(len(y) * refine)
+        at_y = half + refine * np.arange(len(y))
+    else:
+        grid, at_y = y, np.arange(len(y))
     frames, n_contacts = [], 0
     for snap in snapshots:
         step = int(snap.attrs.get("step", 0))
@@ -408,17 +431,23 @@ def coarse_grain(
                 continue
             c = contacts[step]
             n_contacts += len(c)
-        frames.append(coarse_grain_frame(snap, c, y, kernel, length, gap, law, step))
+        frames.append(coarse_grain_frame(snap, c, grid, kernel, length, gap, law, step))
     if not frames:
         raise AnalysisError("no snapshot with its contacts to coarse-grain")
-    return average_frames(frames, y, kernel, n_contacts)
+    on_y = [Frame(f.step, {k: v[at_y] for k, v in f.fields.items()}) for f in frames]
+    result = average_frames(on_y, y, kernel, n_contacts)
+    if refine == 1:
+        return result
+    fine = average_frames(frames, grid, kernel, n_contacts, errors=False).table
+    return CoarseProfiles(result.table, kernel, result.n_frames, n_contacts, fine)
 
 
 def average_frames(
-    frames: list[Frame], y: np.ndarray, kernel: Kernel, n_contacts: int = 0
+    frames: list[Frame], y: np.ndarray, kernel: Kernel, n_contacts: int = 0, errors: bool = True
 ) -> CoarseProfiles:
-    """Window means and errors of per-frame fields; the Favre velocity is the ratio of
-    the mean momentum and mass densities, the kinetic stress is taken about it."""
+    """Window means and errors (NaN with ``errors=False``) of per-frame fields; the Favre
+    velocity is the ratio of the mean momentum and mass densities, the kinetic stress is
+    taken about it."""
     stack = {name: np.array([f.fields[name] for f in frames]) for name in _SUMS}
     rho = stack["mass_density"]
     rho_mean = rho.mean(axis=0)
@@ -435,7 +464,11 @@ def average_frames(
         seen = np.isfinite(samples)
         count = seen.sum(axis=0)
         fill = np.where(count > 0, np.where(seen, samples, 0.0).sum(0) / np.maximum(count, 1), 0)
-        mean, err = mean_and_error(np.where(seen, samples, fill[None, :]))
+        filled = np.where(seen, samples, fill[None, :])
+        if errors:
+            mean, err = mean_and_error(filled)
+        else:
+            mean, err = filled.mean(axis=0), np.full(filled.shape[1], np.nan)
         table[name] = mean if value is None else value
         # an error needs at least two frames with a value there (a velocity where the
         # kernel reaches grains in one frame only has none)

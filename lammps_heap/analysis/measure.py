@@ -11,7 +11,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +20,7 @@ import pandas as pd
 
 from lammps_heap import rundir
 from lammps_heap.analysis import fits
-from lammps_heap.analysis.coarse_grain import ContactLaw, Kernel, coarse_grain
+from lammps_heap.analysis.coarse_grain import ContactLaw, Kernel, coarse_grain, refinement
 from lammps_heap.analysis.profiles import (
     Cell,
     MomentumBalance,
@@ -374,17 +374,27 @@ def coarse_analysis(
     m = config.material
     law = ContactLaw(m.k_n, m.restitution, m.mu_g, config.protocol.timestep, config.geometry.length)
     y = binned.table["y"].to_numpy()
+    refine = refinement(cell.bin_width, kernel)
     start = time.perf_counter()
-    cg = coarse_grain(snapshots, contacts, y, kernel, cell.length, cell.gap, law)
+    cg = coarse_grain(snapshots, contacts, y, kernel, cell.length, cell.gap, law, refine)
     seconds = time.perf_counter() - start
     table = cg.table.copy()
     derive_rheology(table, cell)
     phi_fit, flowing, creep, mu_fit = fit_profiles(table, "phi_disc", creep_window)
     top = y_surface if y_surface is not None else (phi_fit["y0"].value if phi_fit.ok else None)
     window = binned.window
-    profiles = Profiles(table=table, window=window, n_blocks=cg.n_frames, n_snapshots=cg.n_frames)
-    balance = momentum_balance(profiles, cell, y_min=fits.BED_LAYERS, y_max=top)
-    per_bin = momentum_balance(profiles, cell, y_min=fits.BED_LAYERS, y_max=top, smooth=0.0)
+    # the balance integrates the fields over depth: on depths w/2 apart at most, then
+    # compared at the profile's own depths
+    fine = cg.fine if cg.fine is not None else table
+    fine_cell = replace(cell, bin_width=float(fine["y"].iloc[1] - fine["y"].iloc[0]))
+    fine_profiles = Profiles(fine, window, cg.n_frames, cg.n_frames)
+    on_y = np.isin(np.round(fine["y"].to_numpy(), 9), np.round(y, 9))
+    balance = _at_depths(
+        momentum_balance(fine_profiles, fine_cell, y_min=fits.BED_LAYERS, y_max=top), on_y
+    )
+    per_bin = _at_depths(
+        momentum_balance(fine_profiles, fine_cell, fits.BED_LAYERS, top, smooth=0.0), on_y
+    )
     binned_per_bin = momentum_balance(binned, cell, y_min=fits.BED_LAYERS, y_max=top, smooth=0.0)
     table, systematics = creep_diagnostics(table, creep)
     for col in BALANCE_COLUMNS:
@@ -395,6 +405,12 @@ def coarse_analysis(
         binned_balance_per_bin=binned_per_bin, systematics=systematics,
         n_frames=cg.n_frames, n_contacts=cg.n_contacts, seconds=seconds,
     )  # fmt: skip
+
+
+def _at_depths(balance: MomentumBalance, keep: np.ndarray) -> MomentumBalance:
+    """A balance made on fine depths (its residuals are the largest misses over all of
+    them), its table cut to the profile's own depths."""
+    return replace(balance, table=balance.table[keep].reset_index(drop=True))
 
 
 def read_contact_window(
