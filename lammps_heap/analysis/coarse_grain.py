@@ -146,7 +146,7 @@ def applied_contact_forces(
     velocities v(t); the force was applied with the half-step velocities
     v(t - dt/2) = v(t) - f(t) dt / 2m (velocity Verlet). Only the normal damping
     -eta_n v_n depends on them (no tangential damping here), and the Coulomb cap
-    |F_t| = mu |F_n| of a sliding contact through F_n; both are restored here, with
+    ``|F_t| = mu |F_n|`` of a sliding contact through F_n; both are restored here, with
     eta_n = 2 zeta sqrt(m_eff k_n) (m_eff = m_i m_j/(m_i+m_j), the mobile grain's mass
     against a frozen bed grain) as both kernels set it. A pair across the periodic
     boundary is evaluated with grain j's ghost image, whose velocity LAMMPS last
