@@ -65,6 +65,11 @@ def test_kernels_have_unit_integral_a_matching_cdf_and_standard_deviation_w(name
     np.testing.assert_allclose(kernel.cumulative(u), cdf, atol=2e-5)
 
 
+def test_a_contact_law_refuses_a_restitution_above_one():
+    with pytest.raises(AnalysisError, match="contact law"):
+        cg.ContactLaw(k_n=5.6e6, restitution=1.2, mu_g=0.3, timestep=7e-5, length=10.0)
+
+
 def test_a_kernel_refuses_an_unknown_name_or_a_width_of_zero():
     with pytest.raises(AnalysisError, match="unknown kernel"):
         cg.Kernel("tophat", 0.5)

@@ -138,7 +138,7 @@ def test_a_sweep_on_a_real_scheduler_survives_a_worker_killed_mid_point(cluster,
     assert len(attempts) == 2 and "--resume" in attempts[1]
     summary = rundir.read_json(victim_dir / "summary.json")
     assert summary["status"] == "done" and summary["steps"]["final"] == 300_000
-    for name, kind in rundir.BLOCK_FILES.items():
+    for name, kind in rundir.BLOCK_FILES.items():  # resume.toml writes contacts.dump too
         steps = _blocks(victim_dir / name, kind)
         assert steps == sorted(set(steps)), name  # no block twice, none lost below
     assert _blocks(victim_dir / "profiles.dat", "ave_chunk") == list(range(162_000, 300_001, 2000))

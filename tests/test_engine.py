@@ -164,6 +164,9 @@ def test_interrupt_then_resume_gives_a_straight_runs_statistics(straight, tmp_pa
     assert summary["status"] == "done"
     assert summary["steps"] == ref["steps"]
     for name, kind in rundir.BLOCK_FILES.items():
+        assert (out / name).exists() == (straight / name).exists(), name
+        if not (straight / name).exists():  # contacts.dump: only with output.contacts
+            continue
         assert _block_steps(out / name, kind) == _block_steps(straight / name, kind), name
         assert not (out / (name + rundir.OLD_SUFFIX)).exists()
     # Up to the checkpoint the two runs are the same run, bit for bit.
@@ -322,7 +325,9 @@ def test_a_pretilted_run_resumed_inside_its_pretilt_ends_as_a_straight_one(tmp_p
     summary = json.loads((out / "summary.json").read_text())
     assert summary["steps"] == ref["steps"]
     for name, kind in rundir.BLOCK_FILES.items():
-        assert _block_steps(out / name, kind) == _block_steps(straight / name, kind), name
+        assert (out / name).exists() == (straight / name).exists(), name
+        if (straight / name).exists():
+            assert _block_steps(out / name, kind) == _block_steps(straight / name, kind), name
 
     # And the pretilt's gravity is back after the resume: the pile flows at 60 degrees
     # between the checkpoint and the tilt as it did in the straight run.

@@ -64,7 +64,9 @@ def _same_as_straight(out: Path, straight: Path) -> None:
     assert summary["status"] == "done", summary["message"]
     assert summary["steps"] == ref["steps"]
     for name, kind in rundir.BLOCK_FILES.items():
-        assert _block_steps(out / name, kind) == _block_steps(straight / name, kind), name
+        assert (out / name).exists() == (straight / name).exists(), name
+        if (straight / name).exists():  # contacts.dump: only with output.contacts
+            assert _block_steps(out / name, kind) == _block_steps(straight / name, kind), name
     monitor = (out / "monitor.csv").read_text().splitlines()
     assert len(monitor) == len((straight / "monitor.csv").read_text().splitlines())
 

@@ -136,6 +136,16 @@ class ContactLaw:
     timestep: float
     length: float  # d: the periodic length along x (tells a ghost image from a grain)
 
+    def __post_init__(self) -> None:
+        ok = (
+            self.k_n > 0 and 0 < self.restitution <= 1 and self.mu_g >= 0
+            and self.timestep >= 0 and self.length > 0
+        )  # fmt: skip
+        if not ok:
+            raise AnalysisError(
+                f"contact law needs k_n > 0, 0 < e <= 1, mu_g >= 0, dt >= 0 and L > 0: {self}"
+            )
+
 
 def applied_contact_forces(
     grains: pd.DataFrame, contacts: pd.DataFrame, law: ContactLaw
