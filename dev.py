@@ -31,14 +31,15 @@ def _wanted_stamp() -> str:
 
 
 def ensure_venv() -> Path:
-    if sys.version_info < (3, 11):
+    if sys.version_info < (3, 11):  # noqa: UP036 (dev.py runs under any python3 on the PATH)
         sys.exit(f"dev.py: Python >= 3.11 is needed, this is {sys.version.split()[0]}")
     if not _python().exists():
         print(f"dev.py: creating {VENV}", file=sys.stderr)
         venv.EnvBuilder(with_pip=True).create(VENV)
     if not STAMP.exists() or STAMP.read_text() != _wanted_stamp():
-        print("dev.py: installing lammps-heap and its dependencies (first run only)",
-              file=sys.stderr)
+        print(
+            "dev.py: installing lammps-heap and its dependencies (first run only)", file=sys.stderr
+        )
         pip = [str(_python()), "-m", "pip", "install", "--disable-pip-version-check", "-q"]
         subprocess.run([*pip, "-e", f"{ROOT}[test]"], check=True)
         STAMP.write_text(_wanted_stamp())
