@@ -48,6 +48,7 @@ def test_reference_point_has_a_steady_surface_flow_over_exponential_creep(tmp_pa
 #     python3 dev.py test -m validate -k claim
 STORE = Path(__file__).parents[1] / "validation" / "store"
 REDUCED = {"protocol.average_steps": 500_000}
+BIN = 0.5  # d, output.bin_width of the committed points
 
 
 def _committed(store: str, theta: float) -> Path:
@@ -61,7 +62,10 @@ def _committed(store: str, theta: float) -> Path:
 
 def _agree(name: str, rerun: dict, committed: dict, systematic: float = 0.0) -> None:
     new, old = rerun[name], committed[name]
-    tol = 3 * math.sqrt(new["stderr"] ** 2 + old["stderr"] ** 2 + systematic**2)
+    # A rule-based quantity without a standard error (h_velocity: where V_x crosses a
+    # tenth of its surface value) is resolved to one profile bin.
+    errors = [e if e is not None else BIN for e in (new["stderr"], old["stderr"])]
+    tol = 3 * math.sqrt(errors[0] ** 2 + errors[1] ** 2 + systematic**2)
     assert abs(new["value"] - old["value"]) <= tol, (
         f"{name}: rerun {new['value']:.4g} +- {new['stderr']:.2g}, committed "
         f"{old['value']:.4g} +- {old['stderr']:.2g} (tolerance {tol:.2g})"
