@@ -95,10 +95,11 @@ def point_row(path: Path) -> dict | None:
     row["core_h"] = _core_hours(path / "run.log")
     row["steps_per_s"] = timings.get("steps_per_s", math.nan)
     row["flow_rate"], row["flow_rate_err"] = _flow_rate(path / "monitor.csv", averaging)
-    row["surface_temperature"] = _surface_temperature(path / "profiles.csv", row["y0"])
-    row["dilation_width"] = _dilation_width(path / "profiles.csv", row["phi0"], doc)
-    row["creep_reaches_bed"] = _creep_reaches_bed(path / "profiles.csv", row["y0"])
-    upper = _upper_creep(path / "profiles.csv", row["y0"])
+    profiles = pd.read_csv(path / "profiles.csv") if (path / "profiles.csv").exists() else None
+    row["surface_temperature"] = _surface_temperature(profiles, row["y0"])
+    row["dilation_width"] = _dilation_width(profiles, row["phi0"], doc)
+    row["creep_reaches_bed"] = _creep_reaches_bed(profiles, row["y0"])
+    upper = _upper_creep(profiles, row["y0"])
     row["lambda_upper"], row["lambda_upper_err"] = upper[:2]
     row["creep_upper_lo"], row["creep_upper_hi"] = upper[2]
     return row
@@ -132,25 +133,23 @@ BED_CHECK_HEIGHT = 5.0  # d above the floor
 BED_CHECK_FRACTION = 1e-4  # of V_x at the free surface: two decades below the creep top
 
 
-def _creep_reaches_bed(path: Path, y0: float) -> bool | None:
+def _creep_reaches_bed(t: pd.DataFrame | None, y0: float) -> bool | None:
     """True when V_x 5 d above the floor is still above 1e-4 of its surface value: the
     creep has not decayed before the bed, whose rigid rows then set its lower part (the
     pile is too shallow for this flow)."""
-    if not path.exists() or not math.isfinite(y0):
+    if t is None or not math.isfinite(y0):
         return None
-    t = pd.read_csv(path)
     near_bed = float(np.interp(BED_CHECK_HEIGHT, t["y"], t["vx"]))
     return bool(near_bed > BED_CHECK_FRACTION * float(np.interp(y0, t["y"], t["vx"])))
 
 
-def _upper_creep(path: Path, y0: float):
+def _upper_creep(t: pd.DataFrame | None, y0: float):
     """lambda over the top of the creep zone (fits.upper_creep_window: V_x from 2% of its
     surface value down two decades, right under the flowing layer): the second reading of
     the creep window, next to the tool's longest-run rule."""
     nan = (math.nan, math.nan, (math.nan, math.nan))
-    if not path.exists() or not math.isfinite(y0):
+    if t is None or not math.isfinite(y0):
         return nan
-    t = pd.read_csv(path)
     y, vx, err = t["y"].to_numpy(), t["vx"].to_numpy(), t["vx_err"].to_numpy()
     window = fits.upper_creep_window(y, vx, err, y_surface=y0)
     if window is None:
@@ -178,12 +177,11 @@ def reading(point: dict) -> str:
     return ", ".join(changed) or "default"
 
 
-def _dilation_width(path: Path, phi0: float, doc: dict) -> float:
+def _dilation_width(t: pd.DataFrame | None, phi0: float, doc: dict) -> float:
     """y(phi = 0.1 phi0) - y(phi = 0.9 phi0) at the free surface, in d: how thick the
     band is where the solid fraction drops (the tanh fit gives 2.2 l_nu for it)."""
-    if not path.exists() or not math.isfinite(phi0):
+    if t is None or not math.isfinite(phi0):
         return math.nan
-    t = pd.read_csv(path)
     column = doc.get("phi_column") or "phi_disc"
     if column not in t:
         return math.nan
@@ -219,13 +217,10 @@ def _flow_rate(path: Path, window) -> tuple[float, float]:
     return float(mean[0]), float(err[0])
 
 
-def _surface_temperature(path: Path, y0: float) -> float:
+def _surface_temperature(t: pd.DataFrame | None, y0: float) -> float:
     """Granular temperature (1/3 of the mean square velocity fluctuation, g d) at the
     free surface y0 (interpolated between bins)."""
-    if not path.exists() or not math.isfinite(y0):
-        return math.nan
-    t = pd.read_csv(path)
-    if "temperature" not in t:
+    if t is None or not math.isfinite(y0) or "temperature" not in t:
         return math.nan
     return float(np.interp(y0, t["y"], t["temperature"]))
 

@@ -232,6 +232,42 @@ def flowing_thickness(
 
 
 # ------------------------------------------------------------------ creep
+def _creep_bins(
+    y: np.ndarray,
+    vx: np.ndarray,
+    vx_err: np.ndarray | None,
+    y_surface: float | None,
+    y_min: float,
+    decades: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(y, mask) of the bins that can belong to the creep zone: above the bed layers
+    (y >= y_min), below the dense flowing layer (0 < V_x < 2% of V_x at the free surface,
+    or of the largest V_x), above the noise floor (V_x > 2 standard errors) and, with
+    ``decades``, above 2% x 10^-decades of the surface value."""
+    y, vx = np.asarray(y, float), np.asarray(vx, float)
+    err = np.zeros_like(vx) if vx_err is None else np.nan_to_num(np.asarray(vx_err, float))
+    v_ref = float(np.interp(y_surface, y, vx)) if y_surface is not None else float(np.nanmax(vx))
+    top = CREEP_TOP_FRACTION * v_ref
+    ok = (y >= y_min) & (vx > NOISE_FLOOR_SIGMAS * err) & (vx > 0) & (vx < top)
+    if decades is not None:
+        ok &= vx > top * 10**-decades
+    if y_surface is not None:
+        ok &= y < y_surface
+    return y, ok
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """The contiguous runs of True in ``mask``, as (first, last) indices, bottom up."""
+    runs, start = [], None
+    for i, good in enumerate([*mask, False]):
+        if good and start is None:
+            start = i
+        elif not good and start is not None:
+            runs.append((start, i - 1))
+            start = None
+    return runs
+
+
 def creep_window(
     y: np.ndarray,
     vx: np.ndarray,
@@ -242,29 +278,15 @@ def creep_window(
     """The creep zone, by rule: above the bed layers (y >= y_min), below the dense flowing
     layer (V_x < 2% of V_x at the free surface, or of the largest V_x), and above the noise
     floor (V_x > 2 standard errors). The longest contiguous run of bins that satisfies all
-    three; None if there is none of at least 4 points."""
-    y, vx = np.asarray(y, float), np.asarray(vx, float)
-    err = np.zeros_like(vx) if vx_err is None else np.nan_to_num(np.asarray(vx_err, float))
-    v_ref = float(np.interp(y_surface, y, vx)) if y_surface is not None else float(np.nanmax(vx))
-    ok = (
-        (y >= y_min)
-        & (vx > NOISE_FLOOR_SIGMAS * err)
-        & (vx > 0)
-        & (vx < CREEP_TOP_FRACTION * v_ref)
-    )
-    if y_surface is not None:
-        ok &= y < y_surface
-    best, start = (0, 0), None
-    for i, good in enumerate([*ok, False]):
-        if good and start is None:
-            start = i
-        elif not good and start is not None:
-            if i - start > best[1] - best[0]:
-                best = (start, i)
-            start = None
-    if best[1] - best[0] < MIN_POINTS:
+    three (the lowest of equally long ones); None if there is none of at least 4 points."""
+    y, ok = _creep_bins(y, vx, vx_err, y_surface, y_min)
+    runs = _runs(ok)
+    if not runs:
         return None
-    return float(y[best[0]]), float(y[best[1] - 1])
+    lo, hi = max(runs, key=lambda run: (run[1] - run[0], -run[0]))
+    if hi - lo + 1 < MIN_POINTS:
+        return None
+    return float(y[lo]), float(y[hi])
 
 
 def upper_creep_window(
@@ -285,21 +307,11 @@ def upper_creep_window(
     floor of a slow deep creep enters lambda (:func:`creep_window` takes the longest run
     instead, as deep as the data allow).
     """
-    y, vx = np.asarray(y, float), np.asarray(vx, float)
-    err = np.zeros_like(vx) if vx_err is None else np.nan_to_num(np.asarray(vx_err, float))
-    v_ref = float(np.interp(y_surface, y, vx)) if y_surface is not None else float(np.nanmax(vx))
-    top = CREEP_TOP_FRACTION * v_ref
-    ok = (y >= y_min) & (vx > NOISE_FLOOR_SIGMAS * err) & (vx < top) & (vx > top * 10**-decades)
-    if y_surface is not None:
-        ok &= y < y_surface
-    inside = np.nonzero(ok)[0]
-    if len(inside) < MIN_POINTS:
+    y, ok = _creep_bins(y, vx, vx_err, y_surface, y_min, decades)
+    runs = _runs(ok)
+    if not runs or runs[-1][1] - runs[-1][0] + 1 < MIN_POINTS:
         return None
-    hi = lo = int(inside[-1])
-    while lo - 1 >= 0 and ok[lo - 1]:
-        lo -= 1
-    if hi - lo + 1 < MIN_POINTS:
-        return None
+    lo, hi = runs[-1]
     return float(y[lo]), float(y[hi])
 
 
