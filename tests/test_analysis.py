@@ -162,6 +162,41 @@ def test_bad_inputs_exit_2(tmp_path, capsys):
     assert "not a run directory" in capsys.readouterr().err
 
 
+def test_lambda_top_reads_the_first_two_decades_below_the_flow(tmp_path, capsys):
+    # Creep with lambda = 2 d for its first three decades below the flow, 8 d deeper
+    # (the profile of test_fits' upper-window test, in a table with a tanh phi): the
+    # analysis gives lambda_top = 2 d beside the longest-run lambda (> 2.5 d); it is
+    # written to analysis.json, read back, printed; an analysis stored without it says so.
+    y = np.arange(0.25, 45, 0.5)
+    y_c, y_b = 30.0, 30.0 - 3 * np.log(10) * 2.0
+    log_v = np.where(y >= y_c, np.log(0.02) + (y - y_c) * np.log(50.0) / 10.0,
+                     np.log(0.02) + (y - y_c) / 2)  # fmt: skip
+    log_v = np.where(y < y_b, np.log(0.02) + (y_b - y_c) / 2.0 + (y - y_b) / 8.0, log_v)
+    phi = fits.tanh_profile(y, 0.85, 40.0, 1.5)
+    table = pd.DataFrame({"y": y, "phi": phi, "vx": np.exp(log_v), "vx_err": 0.02 * np.exp(log_v)})
+    result = analyze_table(table)
+    assert result.estimate("lambda_top").value == pytest.approx(2.0, rel=1e-6)
+    assert result.value("lambda") > 2.5
+    lo, hi = result.creep_top.window
+    assert lo == pytest.approx(y_c - 2 * np.log(10) * 2.0, abs=0.5) and y_c - 0.5 <= hi < y_c
+    doc = result.to_dict()
+    assert doc["lambda_top"]["value"] == pytest.approx(2.0, rel=1e-6)
+    back = type(result).from_dict(doc, result.profiles)
+    assert back.estimate("lambda_top").value == pytest.approx(2.0, rel=1e-6)
+    assert back.creep_top.window == result.creep_top.window
+    old = {k: v for k, v in doc.items() if k not in ("lambda_top", "creep_top_window")}
+    old["fits"] = {k: v for k, v in doc["fits"].items() if k != "creep_top"}
+    stale = type(result).from_dict(old, result.profiles)
+    assert stale.estimate("lambda_top") is None and "analyze again" in stale.reason("lambda_top")
+    path = tmp_path / "two_exponentials.csv"
+    table.to_csv(path, index=False)
+    assert cli.main(["analyze", str(path)]) == 0
+    assert "lambda, top two decades of creep   2 +- " in capsys.readouterr().out
+    flat = analyze_table(pd.DataFrame({"y": y, "phi": phi, "vx": 1.0 + y}))
+    assert flat.estimate("lambda_top") is None
+    assert "no top of the creep zone" in flat.reason("lambda_top")
+
+
 def test_creep_window_override_reaches_the_fit():
     table = _synthetic_table(np.random.default_rng(1))
     result = analyze_table(table, creep_window=(4.0, 12.0))

@@ -47,6 +47,7 @@ QUANTITIES = {
     "h": ("solid_fraction", "h"),
     "lambda": ("creep", "lambda"),
     "lambda_displacement": ("creep_displacement", "lambda"),
+    "lambda_top": ("creep_top", "lambda"),
     "h_velocity": ("flowing", "h_v"),
     "mu_s": ("mu_of_i", "mu_s"),
     "mu_2": ("mu_of_i", "mu_2"),
@@ -58,6 +59,7 @@ FIT_FIELDS = {
     "flowing_thickness": "flowing",
     "creep": "creep",
     "creep_displacement": "creep_displacement",
+    "creep_top": "creep_top",
     "mu_of_i": "mu_of_i",
 }
 BALANCE_COLUMNS = ("sigma_xy_predicted", "sigma_yy_predicted")
@@ -71,12 +73,14 @@ class FitAccess:
     # ------------------------------------------------------------------ values
     def fit(self, name: str) -> fits.FitResult | None:
         """One fit by its analysis.json name (``solid_fraction``, ``flowing_thickness``,
-        ``creep``, ``creep_displacement``, ``mu_of_i``) or field name (``flowing``)."""
+        ``creep``, ``creep_displacement``, ``creep_top``, ``mu_of_i``) or field name
+        (``flowing``)."""
         return getattr(self, FIT_FIELDS.get(name, name), None)
 
     def estimate(self, name: str) -> fits.Estimate | None:
         """A headline quantity (:data:`QUANTITIES`: phi0, y0, l_nu, h, lambda,
-        lambda_displacement, h_velocity, mu_s, mu_2, I0) with its standard error; None
+        lambda_displacement, lambda_top, h_velocity, mu_s, mu_2, I0) with its standard
+        error; None
         when its fit could not be made (:meth:`reason` says why)."""
         if name not in QUANTITIES:
             raise AnalysisError(f"no quantity {name!r}; one of {', '.join(QUANTITIES)}")
@@ -95,8 +99,11 @@ class FitAccess:
         """Why a quantity has no value ("" when it has one)."""
         if self.estimate(name) is not None:
             return ""
-        result = self.fit(QUANTITIES[name][0])
+        fit_name = QUANTITIES[name][0]
+        result = self.fit(fit_name)
         if result is None:
+            if fit_name == "creep_top":
+                return "not made (an analysis stored before lambda_top existed: analyze again)"
             return "no displacements (too few snapshots)"
         return result.reason or "no value"
 
@@ -126,6 +133,7 @@ class Analysis(FitAccess):
     systematics: fits.CreepSystematics | None = None
     creep_displacement: fits.FitResult | None = None
     systematics_displacement: fits.CreepSystematics | None = None
+    creep_top: fits.FitResult | None = None  # lambda over the top two decades of creep
     drift: tuple[dict[str, Any], ...] = ()
     window: tuple[int, int] | None = None
     n_blocks: int = 0
@@ -191,6 +199,7 @@ class Analysis(FitAccess):
             CoarseAnalysis.from_dict(cg_doc, coarse_profiles) if isinstance(cg_doc, dict) else None
         )
         disp = stored.get("creep_displacement")
+        top = stored.get("creep_top")
         window = doc.get("window")
         return cls(
             source=str(doc.get("source", "")),
@@ -204,6 +213,7 @@ class Analysis(FitAccess):
             systematics=_systematics_from_dict(doc.get("creep_systematics")),
             creep_displacement=None if disp is None else fit("creep_displacement", "creep"),
             systematics_displacement=_displacement_systematics(doc),
+            creep_top=_fit_or_none(top),
             drift=tuple(doc.get("drift") or ()),
             window=(int(window[0]), int(window[1])) if window else None,
             n_blocks=int(doc.get("n_blocks") or 0),
@@ -254,6 +264,10 @@ def _headline(a: Analysis | CoarseAnalysis) -> dict[str, Any]:
     out["creep_displacement_window"] = list(disp.window) if disp.window else None
     sys_d = a.systematics_displacement
     out["lambda_displacement_systematic"] = _num(sys_d.systematic) if sys_d else None
+    top = a.creep_top
+    if top is not None:
+        out["lambda_top"] = est(top, "lambda")
+        out["creep_top_window"] = list(top.window) if top.window else None
     out["h_velocity"] = est(a.flowing, "h_v")
     for name in ("mu_s", "mu_2", "I0"):
         out[name] = est(a.mu_of_i, name)
@@ -264,7 +278,14 @@ def _headline(a: Analysis | CoarseAnalysis) -> dict[str, Any]:
         "creep_displacement": disp.to_dict(),
         "mu_of_i": a.mu_of_i.to_dict(),
     }
+    if top is not None:
+        out["fits"]["creep_top"] = top.to_dict()
     return out
+
+
+def _fit_or_none(doc: Any) -> fits.FitResult | None:
+    """A stored creep fit, None when the analysis was stored without it."""
+    return None if doc is None else _fit_from_dict("creep", doc)
 
 
 _BALANCE_NUMBERS = (
@@ -317,6 +338,7 @@ class CoarseAnalysis(FitAccess):
     seconds: float = math.nan
     creep_displacement: fits.FitResult | None = None
     systematics_displacement: fits.CreepSystematics | None = None
+    creep_top: fits.FitResult | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The ``coarse_grained`` part of analysis.json."""
@@ -350,6 +372,7 @@ class CoarseAnalysis(FitAccess):
                 doc.get("binned_momentum_balance_per_bin"), pd.DataFrame({"y": []})
             ),
             systematics=_systematics_from_dict(doc.get("creep_systematics")),
+            creep_top=_fit_or_none(stored.get("creep_top")),
             n_frames=int(doc.get("n_frames") or 0),
             n_contacts=int(doc.get("n_contacts") or 0),
             seconds=_float(doc.get("seconds")),
@@ -404,6 +427,7 @@ def coarse_analysis(
         mu_of_i=mu_fit, balance=balance, balance_per_bin=per_bin,
         binned_balance_per_bin=binned_per_bin, systematics=systematics,
         n_frames=cg.n_frames, n_contacts=cg.n_contacts, seconds=seconds,
+        creep_top=fit_creep_top(table, phi_fit),
     )  # fmt: skip
 
 
@@ -545,6 +569,25 @@ def fit_creep_displacement(
     )  # fmt: skip
 
 
+def fit_creep_top(table: pd.DataFrame, phi_fit: fits.FitResult) -> fits.FitResult:
+    """lambda over the top of the creep zone: V_x from 2% of its surface value down two
+    decades, right under the flowing layer (:func:`fits.upper_creep_window`). The paper
+    gives no fit window; this reading takes the same span of V_x at every angle, so that
+    neither the bed nor the noise floor of a slow deep creep enters lambda (the headline
+    ``lambda`` takes the longest such run instead, as deep as the data allow)."""
+    y, vx = table["y"].to_numpy(), table["vx"].to_numpy()
+    err = table["vx_err"].to_numpy() if "vx_err" in table else None
+    y_surface = phi_fit["y0"].value if phi_fit.ok else None
+    window = fits.upper_creep_window(y, vx, err, y_surface=y_surface)
+    if window is None:
+        return fits.FitResult(
+            "creep", False,
+            reason="no top of the creep zone: fewer than 4 bins from 2% of the surface "
+            "V_x down two decades, above the bed and the noise floor",
+        )  # fmt: skip
+    return fits.fit_creep(y, vx, err, window=window, y_surface=y_surface)
+
+
 def analyze_table(
     table: pd.DataFrame, source: str = "table", creep_window: tuple[float, float] | None = None
 ) -> Analysis:
@@ -557,7 +600,10 @@ def analyze_table(
     table = table.sort_values("y").reset_index(drop=True)
     phi_fit, flowing, creep, mu_fit = fit_profiles(table, "phi", creep_window)
     table, systematics = creep_diagnostics(table, creep)
-    return Analysis(source, table, "phi", phi_fit, flowing, creep, mu_fit, systematics=systematics)
+    return Analysis(
+        source, table, "phi", phi_fit, flowing, creep, mu_fit, systematics=systematics,
+        creep_top=fit_creep_top(table, phi_fit),
+    )  # fmt: skip
 
 
 def cell_of(config: SimulationConfig) -> Cell:
@@ -641,8 +687,8 @@ def analyze_run_dir(
         source=str(run_dir), profiles=table, phi_column=phi_column,
         solid_fraction=phi_fit, flowing=flowing, creep=creep, mu_of_i=mu_fit,
         balance=balance, systematics=systematics, creep_displacement=creep_disp,
-        systematics_displacement=sys_disp, drift=drift, window=window,
-        n_blocks=profiles.n_blocks,
+        systematics_displacement=sys_disp, creep_top=fit_creep_top(table, phi_fit),
+        drift=drift, window=window, n_blocks=profiles.n_blocks,
         n_snapshots=profiles.n_snapshots, notes=tuple(notes), coarse=coarse,
     )  # fmt: skip
 
@@ -764,6 +810,11 @@ def format_report(analysis: Analysis) -> str:
         lines.append(
             f"  {'lambda systematic (window)':34s} +- {d['lambda_systematic']:.3g} d ({parts})"
         )
+    if "lambda_top" in d:
+        lines.append(row("lambda, top two decades of creep", "lambda_top", "d"))
+        if d["creep_top_window"]:
+            lo, hi = d["creep_top_window"]
+            lines.append(f"  {'  its creep window':34s} {lo:.3g} <= y <= {hi:.3g} d")
     lines += [row("mu_s", "mu_s"), row("mu_2", "mu_2"), row("I0", "I0")]
     if "momentum_balance" in d:
         mb = d["momentum_balance"]
@@ -784,7 +835,8 @@ def format_report(analysis: Analysis) -> str:
 
 SIDE_BY_SIDE = (
     ("phi0", "phi0", ""), ("y0", "y0", "d"), ("l_nu", "l_nu", "d"), ("h = 2 l_nu", "h", "d"),
-    ("h_v", "h_velocity", "d"), ("lambda", "lambda", "d"), ("mu_s", "mu_s", ""),
+    ("h_v", "h_velocity", "d"), ("lambda", "lambda", "d"),
+    ("lambda, top 2 decades", "lambda_top", "d"), ("mu_s", "mu_s", ""),
     ("mu_2", "mu_2", ""), ("I0", "I0", ""),
 )  # fmt: skip
 
