@@ -272,7 +272,13 @@ def relations(table: pd.DataFrame) -> pd.DataFrame:
     # A pile too shallow for its creep zone (the creep still fast at the bed) has no
     # lambda of its own: its l_nu counts, its lambda does not.
     deep_enough = ~flowing["creep_reaches_bed"].fillna(False).astype(bool)
-    for (mu_g, mu_w, read), part in flowing.groupby(["mu_g", "mu_w", "reading"]):
+    groups = list(flowing.groupby(["mu_g", "mu_w", "reading"]))
+    # Every wall friction together (reading "all mu_w", mu_w NaN): does one line hold
+    # whatever mu_w, against h or against h_v?
+    ladders = flowing[flowing["reading"] == "default"]
+    groups += [((mu_g, math.nan, "all mu_w"), part)
+               for mu_g, part in ladders.groupby("mu_g") if part["mu_w"].nunique() > 1]  # fmt: skip
+    for (mu_g, mu_w, read), part in groups:
         if len(part) < 2:  # a single test of a reading: no line (its row is in points)
             continue
         for name, x, y, err, weights in fits_to_make:
