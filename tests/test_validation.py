@@ -44,7 +44,9 @@ def test_reference_point_has_a_steady_surface_flow_over_exponential_creep(tmp_pa
 # its own config.toml (same seed, so the same trajectory up to the averaging window) with a
 # third of its averaging (5e5 steps instead of 1.5e6), checked against the committed numbers
 # within three combined standard errors (the committed one, the rerun's, and lambda's
-# window systematic where lambda is compared). About 15-25 minutes of one core each:
+# window systematic where lambda is compared; for lambda_top, which has no window
+# systematic, the spread of lambda over the thirds of the committed window, since the
+# rerun averages over the first third only). About 15-25 minutes of one core each:
 #     python3 dev.py test -m validate -k claim
 STORE = Path(__file__).parents[1] / "validation" / "store"
 REDUCED = {"protocol.average_steps": 500_000}
@@ -103,6 +105,7 @@ def test_claims_4_5_lambda_and_h_of_a_thick_flow_at_68_degrees(tmp_path):
         _agree(name, rerun, committed)
     _agree("lambda", rerun, committed, committed["lambda_systematic"])
     _agree("lambda_displacement", rerun, committed, committed["lambda_displacement_systematic"])
+    _agree("lambda_top", rerun, committed, _time_spread(committed))
     assert rerun["lambda"]["value"] > 3.0  # REPORT: 5.05 d, several grain sizes
 
 
@@ -114,3 +117,28 @@ def test_claim_6_mu_w_at_equal_h_on_the_64_degree_mu_w_0_6_point(tmp_path):
     for name in ("h", "phi0"):
         _agree(name, rerun, committed)
     _agree("lambda", rerun, committed, committed["lambda_systematic"])
+    _agree("lambda_top", rerun, committed, _time_spread(committed))
+
+
+def _time_spread(doc: dict) -> float:
+    """Half the range of lambda over the successive parts of a committed averaging window
+    (analysis.json "drift"): a reduced rerun averages over the first part only."""
+    values = [part["lambda"]["value"] for part in doc.get("drift") or () if part.get("lambda")]
+    values = [v for v in values if v is not None]
+    return (max(values) - min(values)) / 2 if values else 0.0
+
+
+@pytest.mark.validate
+def test_claim_7_mu_g_0_5_gives_a_longer_creep_than_mu_g_0_3_at_62_degrees(tmp_path):
+    """Claim 7 (a larger mu_g, a larger lambda at the same h): the 62-degree point of
+    ladder-mu_g0.5 (mu_w = 1) rerun; its lambda_top (top two decades of creep) is above
+    that of the committed mu_g = 0.3 point at 60 degrees (steep-mu_w1), whose flow is at
+    least as thick (h 5.86 against 5.40 d; REPORT: 4.39 against 3.02 d)."""
+    rerun, committed = _rerun("ladder-mu_g0.5", 62.0, tmp_path)
+    for name in ("h", "phi0"):
+        _agree(name, rerun, committed)
+    _agree("lambda", rerun, committed, committed["lambda_systematic"])
+    _agree("lambda_top", rerun, committed, _time_spread(committed))
+    thinner = json.loads((_committed("steep-mu_w1", 60.0) / "analysis.json").read_text())
+    assert thinner["h"]["value"] > rerun["h"]["value"] - 3 * rerun["h"]["stderr"]
+    assert rerun["lambda_top"]["value"] > thinner["lambda_top"]["value"]
