@@ -49,7 +49,10 @@ def test_reference_point_has_a_steady_surface_flow_over_exponential_creep(tmp_pa
 # rerun averages over the first third only). About 15-25 minutes of one core each:
 #     python3 dev.py test -m validate -k claim
 STORE = Path(__file__).parents[1] / "validation" / "store"
-REDUCED = {"protocol.average_steps": 500_000}
+# A third of the averaging; snapshots every 25 000 steps instead of 50 000, so that the
+# shorter window still holds the 11 snapshots of lambda from displacements (snapshots do
+# not change the trajectory).
+REDUCED = {"protocol.average_steps": 500_000, "output.dump_every": 25_000}
 BIN = 0.5  # d, output.bin_width of the committed points
 
 
@@ -64,6 +67,7 @@ def _committed(store: str, theta: float) -> Path:
 
 def _agree(name: str, rerun: dict, committed: dict, systematic: float = 0.0) -> None:
     new, old = rerun[name], committed[name]
+    assert new["value"] is not None, f"{name}: the rerun has none ({new.get('reason')})"
     # A rule-based quantity without a standard error (h_velocity: where V_x crosses a
     # tenth of its surface value) is resolved to one profile bin.
     errors = [e if e is not None else BIN for e in (new["stderr"], old["stderr"])]
