@@ -258,3 +258,18 @@ def test_upper_creep_window_takes_the_first_decades_below_the_flow():
     lo1, _ = fits.upper_creep_window(y, v, err, y_surface=40.0, decades=1.0)
     assert lo1 == pytest.approx(y_c - np.log(10) * 2.0, abs=0.5)
     assert fits.upper_creep_window(y, np.ones_like(y), None, y_surface=40.0) is None
+
+
+def test_creep_window_ignores_empty_bins_above_the_surface():
+    # Displacement velocities have no value (NaN) in bins no grain stayed in, e.g. just
+    # above the free surface: the reference velocity at y_surface comes from the bins
+    # that have one, and the creep fit is made (it found no creep zone before).
+    y = np.arange(0.25, 45, 0.5)
+    v = np.where(y < 30, 0.02 * np.exp((y - 30) / 2.5), 0.02 + (y - 30) * 0.1)
+    v = np.where(y > 37.6, np.nan, v)
+    err = 0.05 * v
+    fit = fits.fit_creep(y, v, err, y_surface=37.5)
+    assert fit.ok, fit.reason
+    assert fit["lambda"].value == pytest.approx(2.5, rel=1e-6)
+    window = fits.upper_creep_window(y, v, err, y_surface=37.5)
+    assert window is not None and window[1] < 30

@@ -246,7 +246,12 @@ def _creep_bins(
     ``decades``, above 2% x 10^-decades of the surface value."""
     y, vx = np.asarray(y, float), np.asarray(vx, float)
     err = np.zeros_like(vx) if vx_err is None else np.nan_to_num(np.asarray(vx_err, float))
-    v_ref = float(np.interp(y_surface, y, vx)) if y_surface is not None else float(np.nanmax(vx))
+    # bins without grains (NaN: vx_disp above the surface) are left out of the reference
+    finite = np.isfinite(vx)
+    if y_surface is not None and finite.any():
+        v_ref = float(np.interp(y_surface, y[finite], vx[finite]))
+    else:
+        v_ref = float(np.nanmax(vx))
     top = CREEP_TOP_FRACTION * v_ref
     ok = (y >= y_min) & (vx > NOISE_FLOOR_SIGMAS * err) & (vx > 0) & (vx < top)
     if decades is not None:
