@@ -194,31 +194,34 @@ class HeapRun:
             raise RunDirError(str(self.run_dir), f"cannot read deck.lmp: {exc.strerror}") from None
         stages = split_stages(deck)
         cwd = os.getcwd()
-        os.chdir(self.run_dir)
-        try:
-            with self.stop.installed():
+        # The handler stays until summary.json and the status line are written: a second
+        # SIGTERM (a sweep's worker dying sends one through the parent-death signal and
+        # one from its clean-up) must not kill the process between checkpoint and summary.
+        with self.stop.installed():
+            os.chdir(self.run_dir)
+            try:
                 status, message = self._execute(stages, resume)
-        except RunError as exc:
-            status, message, lammps_message = "failed", str(exc), exc.lammps_message
-        except Exception as exc:  # LAMMPS raises a bare Exception carrying its ERROR line
-            status = "failed"
-            lammps_message = lammps_error(exc, self.run_dir / "log.lammps")
-            if is_lammps_error(lammps_message):
-                message = f"LAMMPS failed in stage {self.progress.stage}: {lammps_message}"
-            else:  # not LAMMPS: our own bug or environment; say so plainly
-                lammps_message = ""
-                message = f"stage {self.progress.stage}: {type(exc).__name__}: {exc}"
-        finally:
-            os.chdir(cwd)
-        if status != "failed":
-            self._close_lammps()
-        if self.rank == 0 and status in rundir.FINISHED and status != "failed":
-            rundir.merge_after_resume(self.run_dir)
-        self._write_monitor()
-        summary = self._summary(status, message, lammps_message, time.monotonic() - started)
-        if self.rank == 0:
-            rundir.atomic_write_json(self.run_dir / rundir.SUMMARY, summary)
-        self._log(f"status {status}: {message}")
+            except RunError as exc:
+                status, message, lammps_message = "failed", str(exc), exc.lammps_message
+            except Exception as exc:  # LAMMPS raises a bare Exception carrying its ERROR line
+                status = "failed"
+                lammps_message = lammps_error(exc, self.run_dir / "log.lammps")
+                if is_lammps_error(lammps_message):
+                    message = f"LAMMPS failed in stage {self.progress.stage}: {lammps_message}"
+                else:  # not LAMMPS: our own bug or environment; say so plainly
+                    lammps_message = ""
+                    message = f"stage {self.progress.stage}: {type(exc).__name__}: {exc}"
+            finally:
+                os.chdir(cwd)
+            if status != "failed":
+                self._close_lammps()
+            if self.rank == 0 and status in rundir.FINISHED and status != "failed":
+                rundir.merge_after_resume(self.run_dir)
+            self._write_monitor()
+            summary = self._summary(status, message, lammps_message, time.monotonic() - started)
+            if self.rank == 0:
+                rundir.atomic_write_json(self.run_dir / rundir.SUMMARY, summary)
+            self._log(f"status {status}: {message}")
         for reporter in self.reporters:
             reporter.close()
         return RunSummary.from_dict(summary, self.run_dir)
