@@ -8,6 +8,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 DATA = Path(__file__).parent / "data"
@@ -59,3 +60,18 @@ def run_lmp(deck: Path, cwd: Path, timeout: float = 300) -> subprocess.Completed
         timeout=timeout,
         env=env,
     )
+
+
+# Below a flowing layer whose V_x is 1 at y = 40 d, V_x = 2% of it at Y_CREEP_TOP = 30 d; the
+# creep has lambda = 2 d for its first three decades, then 8 d down to the bed.
+Y_CREEP_TOP = 30.0
+
+
+def two_exponential_creep(y: np.ndarray) -> np.ndarray:
+    """V_x(y) of that profile (exact: test data for the creep windows)."""
+    y_b = Y_CREEP_TOP - 3 * np.log(10) * 2.0  # three decades of lambda = 2 below the top
+    rise = np.log(50.0) / 10.0
+    log_v = np.where(y >= Y_CREEP_TOP, np.log(0.02) + (y - Y_CREEP_TOP) * rise,
+                     np.log(0.02) + (y - Y_CREEP_TOP) / 2)  # fmt: skip
+    log_v = np.where(y < y_b, np.log(0.02) + (y_b - Y_CREEP_TOP) / 2.0 + (y - y_b) / 8.0, log_v)
+    return np.exp(log_v)

@@ -15,7 +15,7 @@ from lammps_heap.analysis.profiles import disc_fraction_snapshots
 from lammps_heap.config import load_config
 from lammps_heap.outputs import read_ave_chunk
 
-from .conftest import TINY
+from .conftest import TINY, Y_CREEP_TOP, two_exponential_creep
 
 
 @pytest.fixture(scope="module")
@@ -164,16 +164,13 @@ def test_bad_inputs_exit_2(tmp_path, capsys):
 
 def test_lambda_top_reads_the_first_two_decades_below_the_flow(tmp_path, capsys):
     # Creep with lambda = 2 d for its first three decades below the flow, 8 d deeper
-    # (the profile of test_fits' upper-window test, in a table with a tanh phi): the
+    # (conftest.two_exponential_creep, in a table with a tanh phi): the
     # analysis gives lambda_top = 2 d beside the longest-run lambda (> 2.5 d); it is
     # written to analysis.json, read back, printed; an analysis stored without it says so.
     y = np.arange(0.25, 45, 0.5)
-    y_c, y_b = 30.0, 30.0 - 3 * np.log(10) * 2.0
-    log_v = np.where(y >= y_c, np.log(0.02) + (y - y_c) * np.log(50.0) / 10.0,
-                     np.log(0.02) + (y - y_c) / 2)  # fmt: skip
-    log_v = np.where(y < y_b, np.log(0.02) + (y_b - y_c) / 2.0 + (y - y_b) / 8.0, log_v)
+    y_c, v = Y_CREEP_TOP, two_exponential_creep(y)
     phi = fits.tanh_profile(y, 0.85, 40.0, 1.5)
-    table = pd.DataFrame({"y": y, "phi": phi, "vx": np.exp(log_v), "vx_err": 0.02 * np.exp(log_v)})
+    table = pd.DataFrame({"y": y, "phi": phi, "vx": v, "vx_err": 0.02 * v})
     result = analyze_table(table)
     assert result.estimate("lambda_top").value == pytest.approx(2.0, rel=1e-6)
     assert result.value("lambda") > 2.5

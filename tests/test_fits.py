@@ -10,6 +10,8 @@ import pytest
 from lammps_heap.analysis import fits
 from lammps_heap.analysis.stats import mean_and_error
 
+from .conftest import Y_CREEP_TOP, two_exponential_creep
+
 N_SEEDS = 200
 
 
@@ -238,12 +240,8 @@ def test_upper_creep_window_takes_the_first_decades_below_the_flow():
     # decades sees only the 2 d part and spans 2 ln(10) lambda of depth; the longest-run
     # rule mixes both.
     y = np.arange(0.25, 45, 0.5)
-    y_c = 30.0  # where V_x = 2% of the surface value
-    y_b = y_c - 3 * np.log(10) * 2.0  # three decades of lambda = 2 below y_c
-    rise = np.log(50.0) / 10.0  # V_x = 1 at y = 40, 2% of it at y_c
-    log_v = np.where(y >= y_c, np.log(0.02) + (y - y_c) * rise, np.log(0.02) + (y - y_c) / 2)
-    log_v = np.where(y < y_b, np.log(0.02) + (y_b - y_c) / 2.0 + (y - y_b) / 8.0, log_v)
-    v = np.exp(log_v)
+    y_c = Y_CREEP_TOP  # where V_x = 2% of the surface value
+    v = two_exponential_creep(y)
     err = 0.02 * v
     window = fits.upper_creep_window(y, v, err, y_surface=40.0)
     assert window is not None

@@ -99,9 +99,9 @@ def point_row(path: Path) -> dict | None:
     row["surface_temperature"] = _surface_temperature(profiles, row["y0"])
     row["dilation_width"] = _dilation_width(profiles, row["phi0"], doc)
     row["creep_reaches_bed"] = _creep_reaches_bed(profiles, row["y0"])
-    upper = _upper_creep(profiles, row["y0"])
-    row["lambda_upper"], row["lambda_upper_err"] = upper[:2]
-    row["creep_upper_lo"], row["creep_upper_hi"] = upper[2]
+    # lambda over the top two decades of creep: the package's lambda_top (analysis.json)
+    row["lambda_upper"], row["lambda_upper_err"] = _value(doc, "lambda_top")
+    row["creep_upper_lo"], row["creep_upper_hi"] = doc.get("creep_top_window") or [math.nan] * 2
     return row
 
 
@@ -141,23 +141,6 @@ def _creep_reaches_bed(t: pd.DataFrame | None, y0: float) -> bool | None:
         return None
     near_bed = float(np.interp(BED_CHECK_HEIGHT, t["y"], t["vx"]))
     return bool(near_bed > BED_CHECK_FRACTION * float(np.interp(y0, t["y"], t["vx"])))
-
-
-def _upper_creep(t: pd.DataFrame | None, y0: float):
-    """lambda over the top of the creep zone (fits.upper_creep_window: V_x from 2% of its
-    surface value down two decades, right under the flowing layer): the second reading of
-    the creep window, next to the tool's longest-run rule."""
-    nan = (math.nan, math.nan, (math.nan, math.nan))
-    if t is None or not math.isfinite(y0):
-        return nan
-    y, vx, err = t["y"].to_numpy(), t["vx"].to_numpy(), t["vx_err"].to_numpy()
-    window = fits.upper_creep_window(y, vx, err, y_surface=y0)
-    if window is None:
-        return nan
-    fit = fits.fit_creep(y, vx, err, window=window)
-    if not fit.ok:
-        return nan
-    return fit["lambda"].value, fit["lambda"].stderr, window
 
 
 # What a ladder varies: a point whose sweep also varies anything else is a test of a

@@ -62,6 +62,11 @@ FIT_FIELDS = {
     "creep_top": "creep_top",
     "mu_of_i": "mu_of_i",
 }
+# Why an optional fit is absent (None) from an analysis.
+ABSENT = {
+    "creep_displacement": "no displacements (too few snapshots)",
+    "creep_top": "not made (an analysis stored before lambda_top existed: analyze again)",
+}
 BALANCE_COLUMNS = ("sigma_xy_predicted", "sigma_yy_predicted")
 
 
@@ -80,8 +85,7 @@ class FitAccess:
     def estimate(self, name: str) -> fits.Estimate | None:
         """A headline quantity (:data:`QUANTITIES`: phi0, y0, l_nu, h, lambda,
         lambda_displacement, lambda_top, h_velocity, mu_s, mu_2, I0) with its standard
-        error; None
-        when its fit could not be made (:meth:`reason` says why)."""
+        error; None when its fit could not be made (:meth:`reason` says why)."""
         if name not in QUANTITIES:
             raise AnalysisError(f"no quantity {name!r}; one of {', '.join(QUANTITIES)}")
         fit_name, param = QUANTITIES[name]
@@ -102,9 +106,7 @@ class FitAccess:
         fit_name = QUANTITIES[name][0]
         result = self.fit(fit_name)
         if result is None:
-            if fit_name == "creep_top":
-                return "not made (an analysis stored before lambda_top existed: analyze again)"
-            return "no displacements (too few snapshots)"
+            return ABSENT.get(fit_name, "no value")
         return result.reason or "no value"
 
     @property
@@ -198,8 +200,6 @@ class Analysis(FitAccess):
         coarse = (
             CoarseAnalysis.from_dict(cg_doc, coarse_profiles) if isinstance(cg_doc, dict) else None
         )
-        disp = stored.get("creep_displacement")
-        top = stored.get("creep_top")
         window = doc.get("window")
         return cls(
             source=str(doc.get("source", "")),
@@ -211,9 +211,9 @@ class Analysis(FitAccess):
             mu_of_i=fit("mu_of_i", "mu_of_i"),
             balance=balance,
             systematics=_systematics_from_dict(doc.get("creep_systematics")),
-            creep_displacement=None if disp is None else fit("creep_displacement", "creep"),
+            creep_displacement=_fit_or_none(stored.get("creep_displacement")),
             systematics_displacement=_displacement_systematics(doc),
-            creep_top=_fit_or_none(top),
+            creep_top=_fit_or_none(stored.get("creep_top")),
             drift=tuple(doc.get("drift") or ()),
             window=(int(window[0]), int(window[1])) if window else None,
             n_blocks=int(doc.get("n_blocks") or 0),
@@ -259,7 +259,7 @@ def _headline(a: Analysis | CoarseAnalysis) -> dict[str, Any]:
     out["creep_systematics"] = sys_.to_dict() if sys_ is not None else None
     disp = a.creep_displacement
     if disp is None:
-        disp = fits.FitResult("creep", False, reason="no displacements (too few snapshots)")
+        disp = fits.FitResult("creep", False, reason=ABSENT["creep_displacement"])
     out["lambda_displacement"] = est(disp, "lambda")
     out["creep_displacement_window"] = list(disp.window) if disp.window else None
     sys_d = a.systematics_displacement
@@ -284,7 +284,7 @@ def _headline(a: Analysis | CoarseAnalysis) -> dict[str, Any]:
 
 
 def _fit_or_none(doc: Any) -> fits.FitResult | None:
-    """A stored creep fit, None when the analysis was stored without it."""
+    """A stored creep fit (analysis.json "fits"), None when the analysis has none."""
     return None if doc is None else _fit_from_dict("creep", doc)
 
 

@@ -194,9 +194,9 @@ class HeapRun:
             raise RunDirError(str(self.run_dir), f"cannot read deck.lmp: {exc.strerror}") from None
         stages = split_stages(deck)
         cwd = os.getcwd()
-        # The handler stays until summary.json and the status line are written: a second
-        # SIGTERM (a sweep's worker dying sends one through the parent-death signal and
-        # one from its clean-up) must not kill the process between checkpoint and summary.
+        # The handler stays until summary.json and the status line are written, so that a
+        # signal arriving after the interruption checkpoint (seen when a sweep is killed
+        # with -9) cannot kill the process between its checkpoint and its summary.
         with self.stop.installed():
             os.chdir(self.run_dir)
             try:
