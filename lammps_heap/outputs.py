@@ -26,16 +26,21 @@ Readers, and why these:
   each frame's rows (MDAnalysis reads atoms, not local entries); 150 frames of 2500
   contacts take about 1 s.
 - logs: ``lammps.formats.LogFile``, which collects a log's ERROR lines.
+- profile tables (CSV) for ``analyze``: Python's csv module, strictly (:func:`read_profile_table`).
 """
 
 from __future__ import annotations
 
+import csv
+import math
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from lammps_heap.errors import AnalysisError
 
 # Kinds of block files (fix ave/time, fix ave/chunk, dump custom).
 BLOCK_KINDS = ("ave_time", "ave_chunk", "dump")
@@ -104,7 +109,6 @@ _BLOCK_READERS = {
 def read_ave_chunk(path: str | Path) -> pd.DataFrame:
     """A ``fix ave/chunk`` file as a tidy table: one row per (step, chunk), columns named
     by the file's header (``Chunk Coord1 Ncount density/number vx ...``) plus ``step``."""
-    from lammps_heap.errors import AnalysisError
 
     header, blocks = split_blocks(Path(path).read_text(), "ave_chunk")
     if len(header) < 3:
@@ -207,7 +211,6 @@ CONTACT_COLUMNS = ("id_i", "id_j", "bx", "by", "bz", "fnx", "fny", "fnz", "ftx",
 def iter_contacts(path: str | Path) -> Iterator[tuple[int, pd.DataFrame]]:
     """Frames of a contacts.dump (``dump local``): (timestep, table with
     :data:`CONTACT_COLUMNS`, one row per contact). A last frame cut short is left out."""
-    from lammps_heap.errors import AnalysisError
 
     path = Path(path)
     _, blocks = split_blocks(path.read_text(), "dump")
@@ -241,3 +244,69 @@ def log_errors(path: str | Path) -> list[str]:
         return [line.strip() for line in LogFile(str(path)).errors if line.startswith("ERROR")]
     except (OSError, UnicodeDecodeError, ValueError, KeyError, RuntimeError):
         return []
+
+
+# ------------------------------------------------------------------ profile tables
+# A user's (or a run's own profiles.csv) table of depth profiles for `analyze`: columns
+# that must hold finite numbers, and those that are standard errors.
+TABLE_NUMBERS = ("y", "phi", "vx", "mu", "inertial_number")
+TABLE_ERRORS = ("vx_err", "phi_err", "mu_err")
+TABLE_MIN_DEPTHS = 4  # the fewest distinct y a fit can use (analysis.fits.MIN_POINTS)
+
+
+def read_profile_table(path: str | Path) -> pd.DataFrame:
+    """A profile table for ``analyze``, read strictly: UTF-8 CSV (a byte-order mark is
+    dropped), a header and rows at at least 4 distinct y, every row as long as the header
+    (a ragged row would shift columns), finite numbers in the columns the fits use,
+    standard errors >= 0 (a frozen bed bin has zero velocity and zero error: the fits
+    floor the weights, lammps_heap.analysis.fits). AnalysisError otherwise."""
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise AnalysisError(f"{path}: not a text (UTF-8) CSV table") from None
+    except OSError as exc:
+        raise AnalysisError(f"{path}: cannot be read: {exc.strerror}") from None
+    try:
+        rows = [(n, row) for n, row in enumerate(csv.reader(text.splitlines()), 1) if row]
+    except csv.Error as exc:
+        raise AnalysisError(f"{path}: not a CSV table ({exc})") from None
+    if not rows:
+        raise AnalysisError(f"{path}: the table is empty (no header, no rows)")
+    (_, header), body = rows[0], rows[1:]
+    header = [name.strip() for name in header]
+    if not body:
+        raise AnalysisError(f"{path}: the table has a header but no rows")
+    if len(set(header)) != len(header):
+        raise AnalysisError(f"{path}: the header names a column twice: {','.join(header)}")
+    for line, row in body:
+        if len(row) != len(header):
+            raise AnalysisError(
+                f"{path}: line {line} has {len(row)} fields where the header has "
+                f"{len(header)} (a ragged table)"
+            )
+    table = pd.DataFrame([row for _, row in body], columns=header)
+    for name in (*TABLE_NUMBERS, *TABLE_ERRORS):
+        if name not in table:
+            continue
+        values = pd.to_numeric(table[name].str.strip(), errors="coerce")
+        bad = ~pd.Series(values.map(math.isfinite), index=table.index, dtype=bool)
+        if name in TABLE_ERRORS:
+            bad |= values.fillna(0) < 0
+        if bad.any():
+            i = int(bad.to_numpy().argmax())
+            rule = (
+                "must be >= 0 (a standard error)"
+                if name in TABLE_ERRORS
+                else "must be a finite number"
+            )
+            raise AnalysisError(
+                f"{path}: line {body[i][0]}: {name} = {table[name].iloc[i]!r} {rule}"
+            )
+        table[name] = values
+    if "y" in table and table["y"].nunique() < TABLE_MIN_DEPTHS:
+        raise AnalysisError(
+            f"{path}: the table has {table['y'].nunique()} distinct y "
+            f"({len(table)} rows): the fits need rows at {TABLE_MIN_DEPTHS} or more depths"
+        )
+    return table

@@ -135,7 +135,7 @@ def test_analyze_a_csv_table(tmp_path, capsys):
     lo, hi = doc["creep_window"]
     assert fits.BED_LAYERS <= lo < hi < 25
     assert cli.main(["analyze", str(path)]) == 0
-    assert "lambda (creep length)" in capsys.readouterr().out
+    assert "lambda, longest creep run" in capsys.readouterr().out
 
 
 def test_cannot_fit_says_why_in_table_and_json(tmp_path, capsys):

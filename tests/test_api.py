@@ -4,11 +4,13 @@ pictures, the README's Python section and examples/python_api.py, run as a user 
 from __future__ import annotations
 
 import json
+import math
 import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 import pytest
@@ -143,6 +145,29 @@ def test_messages_to_python_callers_name_arguments_not_flags(run, capsys):
     assert "force=True" in str(info.value) and "--force" not in str(info.value)
 
 
+def _holds(doc: Any, stored: Any) -> bool:
+    """Whether ``doc`` holds every value of ``stored`` (dicts recursively; notes may grow)."""
+    if isinstance(stored, dict):
+        return isinstance(doc, dict) and all(
+            k in doc and (k == "notes" or _holds(doc[k], v)) for k, v in stored.items()
+        )
+    if isinstance(stored, float) and math.isnan(stored):
+        return isinstance(doc, float) and math.isnan(doc)
+    return doc == stored
+
+
+def test_an_analysis_stored_before_schema_2_loads_and_says_analyze_again():
+    stored = json.loads((ROOT / "tests" / "data" / "analysis-before-schema-2.json").read_text())
+    assert "schema" not in stored
+    result = lh.Analysis.from_dict(stored)
+    doc = result.to_dict()
+    assert _holds(doc, stored) and doc["schema"] == 1
+    assert any("analyze again" in n for n in result.notes)
+    assert result.estimate("lambda_below_h") is None
+    assert "analyze again" in result.reason("lambda_below_h")
+    assert result.estimate("h").stderr == stored["h"]["stderr"]
+
+
 # ------------------------------------------------------------------------- stores by main
 @pytest.mark.skipif(not STORES, reason="no validation store in this checkout")
 @pytest.mark.parametrize("summary", STORES, ids=[p.parent.name for p in STORES])
@@ -150,7 +175,7 @@ def test_run_directories_written_before_are_read(summary, tmp_path):
     point = summary.parent
     stored = json.loads((point / "analysis.json").read_text())
     result = lh.Analysis.load(point)
-    assert result.to_dict() == json.loads(json.dumps(stored))
+    assert _holds(result.to_dict(), stored)
     assert lh.RunSummary.load(point).status in rundir.FINISHED
     copy = tmp_path / point.name
     shutil.copytree(point, copy)

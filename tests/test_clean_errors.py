@@ -99,7 +99,8 @@ def bad(tmp_path_factory) -> dict[str, Path]:
     put("header.csv", "y,phi,vx\n")
     put("text.csv", "y,phi,vx\na,b,c\n1,0.8,0.1\n")
     put("ragged.csv", "y,phi,vx\n1,0.8,0.1,5\n2,0.8,0.2\n3,0.7\n")
-    put("zero_err.csv", "y,phi,vx,vx_err\n1,0.8,0.1,0\n2,0.8,0.2,0.1\n3,0.7,0.3,0.1\n")
+    put("one_row.csv", "y,phi,vx,vx_err\n1,0.8,0.1,0\n")
+    put("one_y.csv", "y,phi,vx\n2,0.8,0.1\n2,0.7,0.2\n2,0.6,0.3\n2,0.5,0.4\n2,0.4,0.5\n")
     put("neg_err.csv", "y,phi,vx,vx_err\n1,0.8,0.1,-1\n2,0.8,0.2,0.1\n3,0.7,0.3,0.1\n")
     put("no_phi.csv", "y,vx\n1,0.1\n2,0.2\n")
     put("inf.csv", "y,phi,vx\n1,0.8,inf\n2,0.8,0.2\n")
@@ -200,7 +201,8 @@ def bad_inputs() -> list[tuple[str, list[str]]]:
         ("analyze-header-only", ["analyze", "{header.csv}"]),
         ("analyze-non-numeric", ["analyze", "{text.csv}"]),
         ("analyze-ragged", ["analyze", "{ragged.csv}"]),
-        ("analyze-zero-error", ["analyze", "{zero_err.csv}"]),
+        ("analyze-one-row", ["analyze", "{one_row.csv}"]),
+        ("analyze-one-depth", ["analyze", "{one_y.csv}"]),
         ("analyze-negative-error", ["analyze", "{neg_err.csv}"]),
         ("analyze-no-phi", ["analyze", "{no_phi.csv}"]),
         ("analyze-infinite", ["analyze", "{inf.csv}"]),
@@ -305,8 +307,10 @@ def test_messages_name_the_rule(bad, capsys, nothing_runs):
     assert "no [axes]" in line
     line = _expect_clean_error(["analyze", str(bad["ragged.csv"])], capsys)
     assert "line 2" in line
-    line = _expect_clean_error(["analyze", str(bad["zero_err.csv"])], capsys)
-    assert "vx_err" in line and "> 0" in line
+    line = _expect_clean_error(["analyze", str(bad["neg_err.csv"])], capsys)
+    assert "vx_err" in line and ">= 0" in line
+    line = _expect_clean_error(["analyze", str(bad["one_y.csv"])], capsys)
+    assert "1 distinct y" in line and "4 or more depths" in line
     assert not (bad["root"] / "s20").exists()
 
 

@@ -1,8 +1,9 @@
 """The measurements of a run: profiles with errors, the paper's fits, one result object.
 
-- :mod:`~lammps_heap.analysis.measure`: :class:`Analysis` (profiles, every fit with value
-  and standard error, ``to_dict``/``load``) and the functions that make one from a run
-  directory or a table;
+- :mod:`~lammps_heap.analysis.results`: :class:`Analysis` (profiles, every fit with value
+  and standard error, ``to_dict``/``load``) and :class:`CoarseAnalysis`;
+- :mod:`~lammps_heap.analysis.measure`: the pipeline that makes one from a run directory
+  or a table; :mod:`~lammps_heap.analysis.report`: its account for the terminal;
 - :mod:`~lammps_heap.analysis.profiles`: depth profiles from ave/chunk blocks and
   snapshots, the momentum balance;
 - :mod:`~lammps_heap.analysis.coarse_grain`: kernel coarse-grained depth fields from
@@ -17,26 +18,28 @@ from __future__ import annotations
 from lammps_heap.analysis import coarse_grain, fits, profiles, stats
 from lammps_heap.analysis.coarse_grain import Kernel
 from lammps_heap.analysis.measure import (
-    ANALYSIS,
     PRECISION_QUANTITIES,
-    PROFILES_CG_CSV,
-    PROFILES_CSV,
-    QUANTITIES,
-    Analysis,
-    CoarseAnalysis,
     analyze_run_dir,
     analyze_table,
     averaging_window,
     cell_of,
     creep_diagnostics,
     fit_profiles,
-    format_report,
     precision,
-    read_profile_table,
     window_drift,
+)
+from lammps_heap.analysis.report import format_report
+from lammps_heap.analysis.results import (
+    ANALYSIS,
+    PROFILES_CG_CSV,
+    PROFILES_CSV,
+    QUANTITIES,
+    Analysis,
+    CoarseAnalysis,
     write_analysis,
 )
 from lammps_heap.errors import AnalysisError
+from lammps_heap.outputs import read_profile_table
 
 __all__ = [
     "ANALYSIS",

@@ -14,14 +14,23 @@ goodness of fit (reduced chi^2), or ``ok = False`` with the reason it could not 
 Every straight line (the creep fit on log V_x, the local decay length, the lines across
 runs) is the one weighted least-squares fit :func:`weighted_line`.
 
-Standard errors come from the covariance of a weighted least-squares fit with the
-per-point errors taken as absolute (``absolute_sigma``); where no errors are given the
-residual scatter sets them.
+Errors, one rule for every weighted fit (:func:`scatter_for`): each point's stated error
+sigma_i gets an extra scatter s added in quadrature, sigma_i'^2 = sigma_i^2 + s^2, with s
+the smallest value >= 0 that brings chi^2/dof to 1. A profile whose stated errors already
+explain its scatter keeps them (s = 0); one that scatters beyond them (the layering of
+phi, collective slips of the creep, a law that is only approximately obeyed) has them
+widened by the same amount everywhere, so that near-static bins with errors of 1e-7
+cannot take all the weight of a fit, and the parameter errors grow as by the Birge ratio
+sqrt(chi^2/dof). ``chi2_reduced`` is chi^2/dof with the stated errors (so a misfit shows),
+``scatter`` the s the errors needed. Standard errors then come from the covariance of the
+fit with the widened errors taken as absolute; without stated errors, from the residual
+scatter (s is then the rms residual).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,6 +42,7 @@ CREEP_TOP_FRACTION = 0.02  # creep zone: V_x below this fraction of V_x at the f
 NOISE_FLOOR_SIGMAS = 2.0  # ... and V_x at least this many standard errors above zero
 FLOWING_FRACTION = 0.1  # flowing layer by velocity: V_x above this fraction of its top value
 MIN_POINTS = 4
+CHI2_FAR = 3.0  # chi^2/dof with the stated errors beyond this (or below 1/this) is reported
 
 
 @dataclass(frozen=True)
@@ -59,15 +69,31 @@ class FitResult:
     chi2_reduced: float = math.nan
     reason: str = ""
     covariance: tuple[tuple[float, ...], ...] | None = None  # of the fitted parameters, in order
+    scatter: float = math.nan  # s added in quadrature to every stated error (module doc)
 
     def __getitem__(self, key: str) -> Estimate:
         return self.params[key]
+
+    @property
+    def misfit(self) -> str:
+        """ "" when chi^2/dof with the stated errors is near 1 (within a factor
+        :data:`CHI2_FAR`), else a sentence saying how far and what the errors took."""
+        chi2 = self.chi2_reduced
+        if not self.ok or not (chi2 > CHI2_FAR or chi2 < 1 / CHI2_FAR):
+            return ""
+        if chi2 < 1:
+            return f"chi2/dof = {chi2:.3g}: the stated errors are larger than the scatter"
+        return (
+            f"chi2/dof = {chi2:.3g} with the stated errors: the points scatter beyond "
+            f"them; the errors include an extra scatter s = {self.scatter:.3g}"
+        )
 
     def to_dict(self) -> dict:
         out: dict = {"ok": self.ok, "n_points": self.n_points, "window": self.window}
         if self.ok:
             out.update({k: v.to_dict() for k, v in self.params.items()})
             out["chi2_reduced"] = self.chi2_reduced
+            out["scatter"] = self.scatter
         else:
             out["reason"] = self.reason
         return out
@@ -84,20 +110,46 @@ def _clean(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
 
 
 def _errors(err: np.ndarray | None, n: int) -> tuple[np.ndarray | None, bool]:
+    """Stated errors usable as weights (finite, >= 0; zeros are widened by the scatter
+    rule), else (None, False): the fit then weighs every point alike."""
     if err is None:
         return None, False
     err = np.asarray(err, dtype=float)
-    if not np.all(np.isfinite(err)) or np.any(err <= 0):
+    if not np.all(np.isfinite(err)) or np.any(err < 0) or not np.any(err > 0):
         return None, False
     return err, True
+
+
+def scatter_for(chi2_at: Callable[[float], float], dof: int, scale: float) -> float:
+    """The extra scatter s >= 0 of the error rule (module doc): the root of
+    chi^2(s)/dof = 1, where ``chi2_at(s)`` refits with errors sqrt(sigma_i^2 + s^2) and
+    returns chi^2; 0 when chi^2(0)/dof <= 1. ``scale`` bounds the search (s <= 10 scale;
+    the spread of the fitted values). chi^2(s) falls as s grows."""
+    if dof < 1 or not scale > 0:
+        return 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if chi2_at(0.0) <= dof:
+            return 0.0
+    lo, hi = math.log10(scale) - 9.0, math.log10(scale) + 1.0
+    if chi2_at(10.0**hi) > dof:
+        return 10.0**hi
+    if chi2_at(10.0**lo) <= dof:
+        return 10.0**lo
+    root = optimize.brentq(lambda ls: chi2_at(10.0**ls) - dof, lo, hi, xtol=1e-4)
+    return float(10.0**root)
+
+
+def widened(sigma: np.ndarray, s: float) -> np.ndarray:
+    """The errors of the rule: sqrt(sigma_i^2 + s^2)."""
+    return np.sqrt(np.square(sigma) + s * s)
 
 
 @dataclass(frozen=True)
 class Line:
     """y = intercept + slope x by weighted least squares (:func:`weighted_line`):
     ``covariance`` of (intercept, slope), ``chi2_reduced`` (NaN with fewer than 3 points),
-    ``absolute``: the errors were given and taken as absolute, else the covariance is
-    scaled by the residual scatter."""
+    ``absolute``: the errors were given and taken as absolute (widened by ``scatter``
+    with ``scatter=True``), else the covariance is scaled by the residual scatter."""
 
     intercept: float
     slope: float
@@ -105,6 +157,7 @@ class Line:
     chi2_reduced: float
     n_points: int
     absolute: bool
+    scatter: float = 0.0
 
     @property
     def intercept_err(self) -> float:
@@ -115,34 +168,79 @@ class Line:
         return math.sqrt(self.covariance[1, 1])
 
 
-def weighted_line(x: np.ndarray, y: np.ndarray, y_err: np.ndarray | None = None) -> Line:
+def weighted_line(
+    x: np.ndarray, y: np.ndarray, y_err: np.ndarray | None = None, scatter: bool = False
+) -> Line:
     """Weighted linear least squares y = a + b x with weights 1/y_err^2.
 
-    With errors (all finite and > 0) the covariance of (a, b) is (D^T W D)^-1, errors
-    taken as absolute; without them the weights are 1 and the covariance is scaled by the
+    With errors (finite, >= 0, some > 0) the covariance of (a, b) is (D^T W D)^-1, errors
+    taken as absolute; with ``scatter`` they are first widened by the error rule (module
+    doc: s added in quadrature until chi^2/dof = 1), ``chi2_reduced`` staying that of the
+    stated errors. Without errors the weights are 1 and the covariance is scaled by the
     reduced residual sum of squares (dof = max(1, n - 2)). Needs 2 points with distinct x.
     """
     x, y = np.asarray(x, float), np.asarray(y, float)
     sigma, absolute = _errors(y_err, len(x))
-    w = np.ones_like(x) if sigma is None else 1.0 / sigma**2
     design = np.column_stack([np.ones_like(x), x])
-    cov = np.linalg.inv(design.T @ (design * w[:, None]))
-    a, b = cov @ (design.T @ (w * y))
-    resid = y - (a + b * x)
     dof = len(x) - 2
-    chi2 = float((w * resid**2).sum() / dof) if dof > 0 else math.nan
-    if not absolute:
-        cov = cov * float((w * resid**2).sum() / max(1, dof))
-    return Line(float(a), float(b), cov, chi2, len(x), absolute)
+
+    def solve(w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        cov = np.linalg.inv(design.T @ (design * w[:, None]))
+        coef = cov @ (design.T @ (w * y))
+        return cov, coef, float((w * (y - design @ coef) ** 2).sum())
+
+    def weights(s: float) -> np.ndarray:
+        assert sigma is not None
+        with np.errstate(divide="ignore"):
+            return 1.0 / widened(sigma, s) ** 2
+
+    if sigma is None:
+        cov, (a, b), chi2_sum = solve(np.ones_like(x))
+        chi2 = chi2_sum / dof if dof > 0 else math.nan
+        cov = cov * chi2_sum / max(1, dof)
+        return Line(float(a), float(b), cov, chi2, len(x), False, math.sqrt(chi2_sum / max(1, dof)))
+    if np.all(sigma > 0):
+        chi2_stated = solve(weights(0.0))[2] / dof if dof > 0 else math.nan
+    else:
+        chi2_stated = math.inf  # a zero error: only the scatter can weigh that point
+    s = 0.0
+    if scatter and dof > 0:
+        s = scatter_for(lambda s: solve(weights(s))[2] if s > 0 or np.all(sigma > 0)
+                        else math.inf, dof, float(np.std(y)) or 1.0)  # fmt: skip
+    if not np.all(sigma > 0) and s == 0.0:
+        s = float(sigma[sigma > 0].min())  # no scatter asked for: floor at the smallest
+    cov, (a, b), _ = solve(weights(s))
+    return Line(float(a), float(b), cov, chi2_stated, len(x), absolute, s)
 
 
 def _curve_fit(name, model, x, y, err, p0, bounds, names, window) -> FitResult:
+    """scipy's curve_fit under the error rule (module doc): the stated errors widened by
+    the scatter s that brings chi^2/dof to 1, taken as absolute."""
     sigma, absolute = _errors(err, len(x))
-    try:
-        popt, pcov = optimize.curve_fit(
-            model, x, y, p0=p0, sigma=sigma, absolute_sigma=absolute, bounds=bounds,
+    dof = max(1, len(x) - len(p0))
+
+    def run(s: float):
+        sig = None if sigma is None else widened(sigma, s)
+        return optimize.curve_fit(
+            model, x, y, p0=p0, sigma=sig, absolute_sigma=absolute, bounds=bounds,
             maxfev=20000,
         )  # fmt: skip
+
+    def chi2_at(s: float) -> float:
+        assert sigma is not None
+        if s == 0 and not np.all(sigma > 0):
+            return math.inf
+        try:
+            popt, _ = run(s)
+        except (RuntimeError, ValueError):
+            return math.inf
+        return float(np.sum(((y - model(x, *popt)) / widened(sigma, s)) ** 2))
+
+    s = 0.0
+    if sigma is not None:
+        s = scatter_for(chi2_at, dof, float(np.std(y)) or 1.0)
+    try:
+        popt, pcov = run(s)
     except (RuntimeError, ValueError) as exc:
         return _failed(name, f"the fit did not converge ({exc})", len(x), window)
     perr = np.sqrt(np.diag(pcov))
@@ -157,14 +255,16 @@ def _curve_fit(name, model, x, y, err, p0, bounds, names, window) -> FitResult:
                        "the edge of its allowed range", len(x), window)  # fmt: skip
     if not np.all(np.isfinite(perr)):
         return _failed(name, "the fit is degenerate (infinite parameter errors)", len(x), window)
-    resid = (y - model(x, *popt)) / (sigma if sigma is not None else 1.0)
-    dof = max(1, len(x) - len(popt))
-    chi2 = float(resid @ resid / dof)
+    resid = y - model(x, *popt)
     if sigma is None:
-        chi2 = math.nan
+        chi2, s = math.nan, float(np.sqrt(resid @ resid / dof))
+    elif np.all(sigma > 0):
+        chi2 = float(np.sum((resid / sigma) ** 2) / dof)
+    else:
+        chi2 = math.inf
     params = {n: Estimate(float(v), float(e)) for n, v, e in zip(names, popt, perr, strict=True)}
     cov = tuple(tuple(float(c) for c in row) for row in pcov)
-    return FitResult(name, True, params, window, len(x), chi2, covariance=cov)
+    return FitResult(name, True, params, window, len(x), chi2, covariance=cov, scatter=s)
 
 
 # ------------------------------------------------------------------ solid fraction
@@ -179,11 +279,16 @@ def fit_solid_fraction(
     """Fit phi(y) = phi0/2 (1 + tanh(-(y - y0)/l_nu)) for y >= y_min; adds h = 2 l_nu.
 
     Window rule: every point above the bed layers (y >= y_min, default 1.5 d) up to the
-    top of the profile. Cannot fit a profile that never falls to half its bulk value.
+    highest bin that holds any grain: the empty bins above the free surface (phi = 0 with
+    no error) are left out, so that they neither pin the fit nor shrink its errors.
+    Errors: the rule of the module doc (near-static bins cannot pin the fit). Cannot fit a
+    profile that never falls to half its bulk value.
     """
     y, phi = np.asarray(y, float), np.asarray(phi, float)
     err = None if phi_err is None else np.asarray(phi_err, float)
-    keep = (y >= y_min) & np.isfinite(phi)
+    filled = np.flatnonzero(np.isfinite(phi) & (phi > 0))
+    top = y[filled[-1]] if len(filled) else -math.inf
+    keep = (y >= y_min) & (y <= top) & np.isfinite(phi)
     y, phi = y[keep], phi[keep]
     err = None if err is None else err[keep]
     window = (float(y.min()), float(y.max())) if len(y) else None
@@ -320,6 +425,45 @@ def upper_creep_window(
     return float(y[lo]), float(y[hi])
 
 
+def below_flow_window(
+    y: np.ndarray,
+    vx: np.ndarray,
+    vx_err: np.ndarray | None,
+    y_base: float,
+    decades: float = 2.0,
+    y_min: float = BED_LAYERS,
+) -> tuple[float, float] | None:
+    """The creep zone in the paper's reading: from the base of the flowing layer y_base =
+    y0 - h (h by the tanh fit of phi) down to where V_x has fallen by 10^decades from its
+    value at y_base (a factor 100 by default). The contiguous run of bins from the
+    highest bin at or below y_base downwards, above the bed layers (y >= y_min) and the
+    noise floor (V_x > 2 standard errors); None if it has fewer than 4 bins.
+
+    Camenen & Richard fit lambda "in the creeping zone", the zone below the flowing layer
+    of thickness h; unlike :func:`creep_window` and :func:`upper_creep_window` it starts
+    where the flowing layer ends by phi, not where V_x has fallen to 2% of the surface.
+    """
+    y, vx = np.asarray(y, float), np.asarray(vx, float)
+    err = np.zeros_like(vx) if vx_err is None else np.nan_to_num(np.asarray(vx_err, float))
+    below = np.flatnonzero(y <= y_base)
+    if not len(below):
+        return None
+    top = int(below[-1])
+    finite = np.isfinite(vx)
+    v_base = float(np.interp(y_base, y[finite], vx[finite])) if finite.any() else math.nan
+    if not v_base > 0:
+        return None
+    ok = (y >= y_min) & (vx > 0) & (vx > NOISE_FLOOR_SIGMAS * err)
+    ok &= vx >= v_base * 10.0**-decades
+    lo = top
+    while lo >= 0 and ok[lo]:
+        lo -= 1
+    lo += 1
+    if top - lo + 1 < MIN_POINTS:
+        return None
+    return float(y[lo]), float(y[top])
+
+
 def fit_creep(
     y: np.ndarray,
     vx: np.ndarray,
@@ -327,8 +471,9 @@ def fit_creep(
     window: tuple[float, float] | None = None,
     y_surface: float | None = None,
 ) -> FitResult:
-    """Fit V_x = v0 exp((y - y_ref)/lambda) on log V_x, weighted by sigma_log = sigma_V/V,
-    over ``window`` (default: :func:`creep_window`). y_ref is the window's lower end.
+    """Fit V_x = v0 exp((y - y_ref)/lambda) on log V_x, weighted by sigma_log = sigma_V/V
+    widened by the error rule (module doc), over ``window`` (default:
+    :func:`creep_window`). y_ref is the window's lower end.
 
     Returns lambda, v0 and the slope 1/lambda with standard errors.
     """
@@ -350,7 +495,7 @@ def fit_creep(
     ys, logv = y[sel] - lo, np.log(vx[sel])
     sig = None if err is None else err[sel] / vx[sel]
     # log V = a + b (y - y_ref), weighted by sigma_log (errors from the scatter without)
-    line = weighted_line(ys, logv, sig)
+    line = weighted_line(ys, logv, sig, scatter=True)
     a, b = line.intercept, line.slope
     if not b > 0:
         return _failed("creep", f"V_x does not grow with y in {window} (slope {b:.3g})",
@@ -364,7 +509,7 @@ def fit_creep(
         "y_ref": Estimate(lo, 0.0),
     }
     chi2 = line.chi2_reduced if line.absolute else math.nan
-    return FitResult("creep", True, params, window, len(ys), chi2)
+    return FitResult("creep", True, params, window, len(ys), chi2, scatter=line.scatter)
 
 
 @dataclass(frozen=True)
@@ -526,14 +671,16 @@ def dense_flow_mask(
 
 # ------------------------------------------------------------------ across runs
 def fit_line(x: np.ndarray, y: np.ndarray, y_err: np.ndarray | None = None) -> FitResult:
-    """y = slope x + intercept, weighted by 1/y_err^2 when errors are given."""
+    """y = slope x + intercept, weighted by 1/y_err^2 when errors are given, under the
+    error rule (module doc): points that miss the line by more than their errors widen
+    every error by the same scatter s (the spread of the relation itself)."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     err = None if y_err is None else np.asarray(y_err, float)
     if len(x) < 3:
         return _failed("line", f"too few points ({len(x)}) for a line with errors", len(x))
     if np.ptp(x) == 0:
         return _failed("line", "all x values are equal", len(x))
-    line = weighted_line(x, y, err)
+    line = weighted_line(x, y, err, scatter=True)
     cov = line.covariance
     if not np.all(np.isfinite(cov)):
         return _failed("line", "the fit is degenerate (infinite parameter errors)", len(x))
@@ -544,4 +691,6 @@ def fit_line(x: np.ndarray, y: np.ndarray, y_err: np.ndarray | None = None) -> F
     chi2 = line.chi2_reduced if line.absolute else math.nan
     covariance = ((cov[1, 1], cov[1, 0]), (cov[0, 1], cov[0, 0]))  # (slope, intercept)
     window = (float(x.min()), float(x.max()))
-    return FitResult("line", True, params, window, len(x), chi2, covariance=covariance)
+    return FitResult(
+        "line", True, params, window, len(x), chi2, covariance=covariance, scatter=line.scatter
+    )

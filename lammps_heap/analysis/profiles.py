@@ -201,26 +201,37 @@ def build_profiles(
     cell: Cell,
     window: tuple[int, int],
     snapshots: list[pd.DataFrame] | None = None,
+    errors: bool = True,
 ) -> Profiles:
     """Average the blocks with window[0] < step <= window[1] into profiles with errors,
-    and derive P, tau, mu, shear rate, inertial number, wall friction and phi_disc."""
+    and derive P, tau, mu, shear rate, inertial number, wall friction and phi_disc.
+    ``errors=False``: means only (every ``_err`` column NaN, no displacement velocity),
+    for the jackknife's many partial windows."""
     lo, hi = window
     inside = chunks[(chunks["step"] > lo) & (chunks["step"] <= hi)]
     if inside.empty:
         raise AnalysisError(f"no profile blocks in the averaging window ({lo}, {hi}]")
     blocks = block_profiles(inside, cell)
+
+    def average(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if errors:
+            return mean_and_error(samples)
+        mean = np.asarray(samples, float).mean(axis=0)
+        return mean, np.full_like(mean, np.nan)
+
     table = pd.DataFrame({"y": blocks["coord"][0]})
     for name in PROFILE_COLUMNS:
-        mean, err = mean_and_error(blocks[name])
-        table[name], table[f"{name}_err"] = mean, err
+        table[name], table[f"{name}_err"] = average(blocks[name])
     n_snap = 0
     if snapshots:
         half = cell.bin_width / 2
         edges = np.append(table["y"].to_numpy() - half, table["y"].iloc[-1] + half)
         phi = disc_fraction_snapshots(snapshots, cell.length, edges)
-        table["phi_disc"], table["phi_disc_err"] = mean_and_error(phi)
+        table["phi_disc"], table["phi_disc_err"] = average(phi)
         n_snap = len(snapshots)
-        moved = displacement_velocity(snapshots, edges, cell.length, cell.timestep)
+        moved = (
+            displacement_velocity(snapshots, edges, cell.length, cell.timestep) if errors else None
+        )
         if moved is not None:
             table["vx_disp"], table["vx_disp_err"] = moved
     derive_rheology(table, cell)

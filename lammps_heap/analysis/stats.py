@@ -4,6 +4,8 @@ rule that combines independent replicas.
 
 - :func:`statistical_inefficiency` and :func:`mean_and_error`: block series of a run
   (pymbar.timeseries; Chodera 2016, J. Chem. Theory Comput. 12, 1799);
+- :func:`jackknife_error`: the error of a whole measurement (a fit of profiles) from its
+  values with one group of time blocks left out at a time;
 - :func:`combine_replicas`: replicas of one point (same parameters, other seeds), a value
   with its standard error each: the mean, with standard error
   max(sqrt(sum se_i^2)/n, s/sqrt(n)), the propagated error or the scatter between
@@ -57,6 +59,20 @@ def mean_and_error(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     var = samples.var(axis=0, ddof=1)
     g = np.array([statistical_inefficiency(samples[:, j]) for j in range(samples.shape[1])])
     return mean, np.sqrt(g * var / n)
+
+
+def jackknife_error(estimates: Sequence[float]) -> float:
+    """The delete-one-group jackknife standard error of an estimator from its values
+    theta_k on the data with group k left out (k = 1..K):
+    se = sqrt((K - 1)/K sum_k (theta_k - mean theta)^2) (Efron & Stein 1981; groups of
+    consecutive time blocks, so that correlations shorter than a group are kept whole).
+    NaN with fewer than 2 values or when any is NaN (an estimator that failed on part of
+    the data has no jackknife error)."""
+    theta = np.asarray(estimates, dtype=float)
+    k = len(theta)
+    if k < 2 or not np.all(np.isfinite(theta)):
+        return math.nan
+    return float(math.sqrt((k - 1) / k * np.sum((theta - theta.mean()) ** 2)))
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ import pandas as pd
 
 from lammps_heap import rundir
 from lammps_heap.analysis import Analysis, analyze_run_dir, fits
-from lammps_heap.analysis.measure import FitAccess
+from lammps_heap.analysis.results import FitAccess
 from lammps_heap.analysis.stats import combine_replicas
 from lammps_heap.errors import ConfigError, LammpsHeapError, StoreError, spell
 from lammps_heap.sweep.grid import SEED, THETA, Sweep, SweepAnalysis, SweepPoint
