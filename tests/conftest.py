@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).parent / "data"
 TINY = DATA / "tiny.toml"
 # A two-point sweep of the tiny heap (80 grains, 10 d), for tests that need a sweep file.

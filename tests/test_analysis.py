@@ -238,3 +238,31 @@ def test_displacement_velocity_recovers_the_grains_speeds_across_the_periodic_bo
     v, _ = displacement_velocity(frames, edges, 10.0, 7e-5)
     np.testing.assert_allclose(v, speed(centres), rtol=1e-6)
     assert displacement_velocity(frames[:5], edges, 10.0, 7e-5) is None  # too few snapshots
+
+
+@pytest.mark.lammps
+def test_a_run_packed_to_its_raw_archives_is_analysed_again_to_the_same_numbers(tiny_run, tmp_path):
+    import shutil
+
+    from lammps_heap.analysis import analyze_run_dir
+    from lammps_heap.rundir import raw
+
+    _, out = tiny_run
+    before = analyze_run_dir(out).to_dict()
+    sizes = raw.pack(out, tuple(before["window"]))
+    assert set(sizes) == set(raw.ARCHIVES.values()) and all(n > 0 for n in sizes.values())
+    # A fresh clone has the small files and raw/, not LAMMPS's own outputs.
+    clone = tmp_path / "clone"
+    shutil.copytree(out, clone, ignore=shutil.ignore_patterns("*.dat", "*.dump", "*.restart"))
+    assert not (clone / "profiles.dat").exists() and (clone / raw.ARCHIVES["profiles.dat"]).exists()
+    after = analyze_run_dir(clone).to_dict()
+    after["source"] = before["source"]
+    assert after == before
+    # the archive keeps only the window's snapshots, cut to the columns the analysis reads
+    with raw.raw_files(clone) as files:
+        text = files["grains.dump"].read_text()
+    assert text.count("ITEM: TIMESTEP") == before["n_snapshots"]
+    assert "ITEM: ATOMS " + " ".join(raw.SNAPSHOT_COLUMNS) in text and "omegax" not in text
+    (clone / raw.ARCHIVES["profiles.dat"]).write_bytes(b"not xz")
+    with pytest.raises(Exception, match="cannot be read"):
+        analyze_run_dir(clone)

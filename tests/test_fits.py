@@ -271,3 +271,95 @@ def test_creep_window_ignores_empty_bins_above_the_surface():
     assert fit["lambda"].value == pytest.approx(2.5, rel=1e-6)
     window = fits.upper_creep_window(y, v, err, y_surface=37.5)
     assert window is not None and window[1] < 30
+
+
+# --------------------------------------------------- near-static bins and the error rule
+N_HARD = 100  # seeds of the cases below (each fit solves for its extra scatter)
+
+
+def _static_bed_tanh(rng, noise=0.02):
+    """A tanh profile whose bins scatter by ``noise`` (the layering of a monolayer) while
+    the stated errors are 1e-7 in a near-static bed (y < 20 d) and 0.005 above, with
+    empty bins (phi = 0, error 0) above the free surface: the case of the committed
+    66-degree point, whose weighted fit the bed bins pinned."""
+    y = np.arange(0.25, 60, 0.5)
+    phi = fits.tanh_profile(y, 0.875, 40.0, 5.0) + rng.normal(0, noise, len(y))
+    err = np.where(y < 20, 1e-7, 0.005)
+    empty = y > 52
+    phi[empty], err[empty] = 0.0, 0.0
+    return y, np.clip(phi, 0, None), err
+
+
+def test_tanh_is_not_pinned_by_near_static_bins_and_its_errors_are_honest():
+    results = [fits.fit_solid_fraction(*_static_bed_tanh(np.random.default_rng(s)))
+               for s in range(N_HARD)]  # fmt: skip
+    assert all(r.ok for r in results)
+    for name, truth in (("phi0", 0.875), ("y0", 40.0), ("l_nu", 5.0)):
+        cov = _coverage([r[name] for r in results], truth)
+        assert 0.55 <= cov <= 0.85, (name, cov)
+    r = results[0]
+    assert r.window[1] <= 52  # the empty bins above the surface are left out
+    assert r.chi2_reduced > fits.CHI2_FAR and "scatter" in r.misfit
+    assert 0.015 < np.median([r.scatter for r in results]) < 0.025  # the noise put in
+
+
+def test_creep_is_not_pinned_by_tiny_errors_and_its_errors_are_honest():
+    results = []
+    for s in range(N_HARD):
+        rng = np.random.default_rng(s)
+        y = np.arange(2.0, 30.0, 0.5)
+        v = 1e-6 * np.exp(y / 3.0) * np.exp(rng.normal(0, 0.2, len(y)))
+        err = np.where(np.arange(len(y)) % 7 == 0, 1e-7 * v, 0.02 * v)  # 2 % stated, 20 % real
+        results.append(fits.fit_creep(y, v, err, window=(2.0, 29.5)))
+    cov = _coverage([r["lambda"] for r in results], 3.0)
+    assert 0.55 <= cov <= 0.85, cov
+    assert all(r.chi2_reduced > fits.CHI2_FAR for r in results)
+    assert 0.15 < np.median([r.scatter for r in results]) < 0.25
+
+
+def test_honest_errors_are_left_as_they_are():
+    y, phi, err = _tanh_case(np.random.default_rng(1), noise=0.01)
+    r = fits.fit_solid_fraction(y, phi, err * 3)  # errors 3x the scatter: chi2 ~ 1/9
+    assert r.scatter == 0.0 and r.chi2_reduced < 1 / fits.CHI2_FAR
+    assert "larger than the scatter" in r.misfit
+
+
+def test_mu_of_i_with_errors_in_both_variables():
+    mu_s, mu_2, i0 = 0.3, 0.55, 0.1
+    both, mu_only = [], []
+    for s in range(N_HARD):
+        rng = np.random.default_rng(s)
+        i_true = np.logspace(-2.5, 0, 25)
+        i_err = 0.15 * i_true
+        mu_err = np.full(len(i_true), 0.004)
+        i = i_true + rng.normal(0, i_err)
+        mu = fits.mu_of_i(i_true, mu_s, mu_2, i0) + rng.normal(0, mu_err)
+        both.append(fits.fit_mu_of_i(i, mu, mu_err, i_err))
+        mu_only.append(fits.fit_mu_of_i(i, mu, mu_err))
+    assert all(r.ok for r in both)
+    for name, truth in (("mu_s", mu_s), ("mu_2", mu_2), ("I0", i0)):
+        cov = _coverage([r[name] for r in both], truth)
+        assert 0.55 <= cov <= 0.85, (name, cov)
+    # the errors of I alone explain the scatter: chi2/dof near 1 with both, not without
+    assert 0.7 < np.median([r.chi2_reduced for r in both]) < 1.3
+    assert np.median([r.chi2_reduced for r in mu_only]) > 2
+
+
+def test_the_committed_66_degree_profile_as_a_csv_gives_the_unpinned_h(tmp_path, capsys):
+    import json
+
+    from lammps_heap import cli
+
+    from .conftest import ROOT
+
+    point = ROOT / "validation/store/ladder-mu_w0.3/points/bc9bdc99a51b"
+    table = pd.read_csv(point / "profiles.csv")
+    csv = tmp_path / "profile.csv"
+    out = table[["y", "phi_disc", "phi_disc_err", "vx", "vx_err"]]
+    out.rename(columns={"phi_disc": "phi", "phi_disc_err": "phi_err"}).to_csv(csv, index=False)
+    assert (table["vx_err"] == 0).any()  # the frozen bed: zero velocity, zero error
+    assert cli.main(["analyze", str(csv), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert abs(doc["h"]["value"] - 19.6) < 1.0  # an unweighted fit gives 19.6 d
+    assert doc["fits"]["solid_fraction"]["chi2_reduced"] > 1e6  # and says so
+    assert 0.01 < doc["fits"]["solid_fraction"]["scatter"] < 0.03

@@ -618,16 +618,29 @@ def mu_of_i(i: np.ndarray, mu_s: float, mu_2: float, i0: float) -> np.ndarray:
 
 
 def fit_mu_of_i(
-    inertial: np.ndarray, mu: np.ndarray, mu_err: np.ndarray | None = None
+    inertial: np.ndarray,
+    mu: np.ndarray,
+    mu_err: np.ndarray | None = None,
+    inertial_err: np.ndarray | None = None,
 ) -> FitResult:
-    """Fit mu(I) = mu_s + (mu_2 - mu_s)/(I0/I + 1) to the given (dense-flow) points."""
+    """Fit mu(I) = mu_s + (mu_2 - mu_s)/(I0/I + 1) to the given (dense-flow) points.
+
+    Errors in both variables by effective variance (Orear 1982, Am. J. Phys. 50, 912):
+    each point's error is sigma_mu^2 + (dmu/dI)^2 sigma_I^2, dmu/dI = (mu_2 - mu_s) I0 /
+    (I0 + I)^2 at the current parameters, refitted until they settle (3 passes), then
+    widened by the error rule (module doc).
+    """
     i, m = np.asarray(inertial, float), np.asarray(mu, float)
     err = None if mu_err is None else np.asarray(mu_err, float)
+    i_err = None if inertial_err is None else np.asarray(inertial_err, float)
     good = np.isfinite(i) & np.isfinite(m) & (i > 0)
     if err is not None:
         good &= np.isfinite(err)
+    if i_err is not None:
+        good &= np.isfinite(i_err)
     i, m = i[good], m[good]
     err = None if err is None else err[good]
+    i_err = None if i_err is None else i_err[good]
     window = (float(i.min()), float(i.max())) if len(i) else None
     if len(i) < MIN_POINTS:
         return _failed(
@@ -636,19 +649,31 @@ def fit_mu_of_i(
     if np.ptp(np.log(i)) < math.log(3):
         return _failed("mu_of_i", "I spans less than a factor 3: mu(I) is not constrained",
                        len(i), window)  # fmt: skip
-    # Fit mu_s, dmu = mu_2 - mu_s >= 0 and I0: mu(I) may not decrease with I.
-    result = _curve_fit(
-        "mu_of_i", lambda x, ms, dm, i0: mu_of_i(x, ms, ms + dm, i0), i, m, err,
-        p0=(float(m.min()), max(0.05, float(np.ptp(m))), float(np.median(i))),
-        bounds=([0, 0, 1e-6], [5, 10, 1e3]), names=("mu_s", "dmu", "I0"), window=window,
-    )  # fmt: skip
+
+    def fit(sigma: np.ndarray | None) -> FitResult:
+        # mu_s, dmu = mu_2 - mu_s >= 0 and I0: mu(I) may not decrease with I.
+        return _curve_fit(
+            "mu_of_i", lambda x, ms, dm, i0: mu_of_i(x, ms, ms + dm, i0), i, m, sigma,
+            p0=(float(m.min()), max(0.05, float(np.ptp(m))), float(np.median(i))),
+            bounds=([0, 0, 1e-6], [5, 10, 1e3]), names=("mu_s", "dmu", "I0"), window=window,
+        )  # fmt: skip
+
+    result = fit(err)
+    if result.ok and err is not None and i_err is not None:
+        for _ in range(3):
+            dmu, i0 = result["dmu"].value, result["I0"].value
+            slope = dmu * i0 / (i0 + i) ** 2
+            refit = fit(np.sqrt(err**2 + (slope * i_err) ** 2))
+            if not refit.ok:
+                break
+            result = refit
     if result.ok:
         c = result.covariance
         assert c is not None  # an ok fit has its covariance
-        dmu = result.params.pop("dmu")
+        dmu_est = result.params.pop("dmu")
         mu_s = result["mu_s"]
         result.params["mu_2"] = Estimate(
-            mu_s.value + dmu.value, math.sqrt(max(0.0, c[0][0] + c[1][1] + 2 * c[0][1]))
+            mu_s.value + dmu_est.value, math.sqrt(max(0.0, c[0][0] + c[1][1] + 2 * c[0][1]))
         )
     return result
 

@@ -40,6 +40,7 @@ from lammps_heap.analysis.stats import jackknife_error
 from lammps_heap.config import SimulationConfig, contact, load_config
 from lammps_heap.errors import AnalysisError
 from lammps_heap.outputs import read_ave_chunk, read_contacts, read_snapshots
+from lammps_heap.rundir import raw
 
 CONTACTS_DUMP = "contacts.dump"
 JACKKNIFE_GROUPS = 5  # groups of consecutive blocks of the averaging window (docs/analysis.md)
@@ -144,7 +145,8 @@ def fit_profiles(
             y, table[phi_column], phi_fit["phi0"].value, creep.window if creep.ok else None
         ) & (y <= y_surface)
         mu_err = table["mu_err"][mask] if "mu_err" in table else None
-        mu_fit = fits.fit_mu_of_i(table["inertial_number"][mask], table["mu"][mask], mu_err)
+        i_err = table["inertial_number_err"][mask] if "inertial_number_err" in table else None
+        mu_fit = fits.fit_mu_of_i(table["inertial_number"][mask], table["mu"][mask], mu_err, i_err)
     else:
         mu_fit = fits.FitResult(
             "mu_of_i", False, reason="no stress profiles (mu, I) or no free surface"
@@ -281,19 +283,23 @@ def analyze_run_dir(
     ``kernel``, the same on kernel coarse-grained profiles too (``Analysis.coarse``; needs
     a run made with output.contacts = true)."""
     run_dir = Path(run_dir)
-    if not (run_dir / rundir.CONFIG).exists() or not (run_dir / "profiles.dat").exists():
+    if not (run_dir / rundir.CONFIG).exists() or not raw.has_profiles(run_dir):
         raise AnalysisError(
-            f"{run_dir}: not a run directory with profiles (config.toml, profiles.dat)"
+            f"{run_dir}: not a run directory with profiles (config.toml, and profiles.dat "
+            f"or its archive {raw.ARCHIVES[raw.PROFILES]})"
         )
     config = load_config(run_dir / rundir.CONFIG)
     summary = rundir.read_json(run_dir / rundir.SUMMARY) or {}
-    chunks = read_ave_chunk(run_dir / "profiles.dat")
-    if chunks.empty:
-        raise AnalysisError(f"{run_dir}/profiles.dat holds no profile block yet")
-    window, note = averaging_window(config, summary, chunks["step"].to_numpy())
+    with raw.raw_files(run_dir) as files:
+        profiles_dat = files[raw.PROFILES]
+        assert profiles_dat is not None  # has_profiles said so
+        chunks = read_ave_chunk(profiles_dat)
+        if chunks.empty:
+            raise AnalysisError(f"{run_dir}/profiles.dat holds no profile block yet")
+        window, note = averaging_window(config, summary, chunks["step"].to_numpy())
+        dump = files[raw.SNAPSHOTS]
+        snapshots = read_snapshots(dump, *window) if dump is not None else []
     notes = [note] if note else []
-    dump = run_dir / "grains.dump"
-    snapshots = read_snapshots(dump, *window) if dump.exists() else []
     cell = cell_of(config)
     profiles = build_profiles(chunks, cell, window, snapshots)
     phi_column = "phi_disc" if snapshots else "phi_disc_centre"
@@ -456,19 +462,25 @@ def precision(
 ) -> dict[str, float]:
     """Relative standard errors of phi0, h and lambda over the blocks in ``window`` of a
     run still running (inf for a quantity whose fit fails): what the engine's
-    steady.target_rel_error compares against."""
+    steady.target_rel_error compares against. The errors are those of the analysis: the
+    larger of the fit's and the time-block jackknife's."""
     run_dir = Path(run_dir)
-    chunks = read_ave_chunk(run_dir / "profiles.dat")
-    dump = run_dir / "grains.dump"
+    chunks = read_ave_chunk(run_dir / raw.PROFILES)
+    dump = run_dir / raw.SNAPSHOTS
     snapshots = read_snapshots(dump, *window) if dump.exists() else []
+    cell = cell_of(config)
     try:
-        profiles = build_profiles(chunks, cell_of(config), window, snapshots)
+        profiles = build_profiles(chunks, cell, window, snapshots)
     except AnalysisError:
         return dict.fromkeys(PRECISION_QUANTITIES, math.inf)
     column = "phi_disc" if snapshots else "phi_disc_centre"
-    phi_fit, _, creep, _ = fit_profiles(profiles.table, column)
+    found = table_fits(profiles.table, column)
+    jack = block_jackknife(chunks, cell, window, snapshots, profiles.table, column)
     out = {}
-    for name, fit in (("phi0", phi_fit), ("h", phi_fit), ("lambda", creep)):
-        ok = fit.ok and name in fit.params and fit[name].value > 0
-        out[name] = fit[name].stderr / fit[name].value if ok else math.inf
+    for name in PRECISION_QUANTITIES:
+        fit_name, param = QUANTITIES[name]
+        fit = found[fit_name]
+        ok = fit.ok and param in fit.params and fit[param].value > 0
+        err = float(np.fmax(fit[param].stderr, jack.get(name, math.nan))) if ok else math.inf
+        out[name] = err / fit[param].value if ok else math.inf
     return out

@@ -241,7 +241,10 @@ def build_profiles(
 def derive_rheology(t: pd.DataFrame, cell: Cell) -> None:
     """Add P, tau, mu = tau/P, gamma_dot = dV_x/dy, I = gamma_dot d / sqrt(P/rho_s) and
     mu_w,eff = -<f_x>/<f_n> at the sidewalls to a profile table (in place; binned or
-    coarse-grained columns alike); errors propagated to first order."""
+    coarse-grained columns alike); errors propagated to first order. rho_s is the grains'
+    own density m/V in each bin (``grain_density``): under equal_mass a 0.8 d grain is
+    1.95 times denser than a 1 d one, and the mean over sizes uniform in [0.8, 1.2] d is
+    1.085 x 6/pi, so a single 6/pi would shift I by about 4 %."""
     y = t["y"].to_numpy()
     t["pressure"], t["pressure_err"] = -t["sigma_yy"], t["sigma_yy_err"]
     t["tau"], t["tau_err"] = t["sigma_xy"], t["sigma_xy_err"]
@@ -261,7 +264,16 @@ def derive_rheology(t: pd.DataFrame, cell: Cell) -> None:
             else np.full_like(vx, np.nan)
         )
         t["shear_rate"], t["shear_rate_err"] = gamma, g_err
-        inertial = np.where(p > 0, gamma / np.sqrt(p / cell.rho_s), np.nan)
+        # the grains' own density m/V, bin by bin: sum(m) / sum(V) = mass density / phi_3d
+        # (cell.rho_s where the bin is empty or the table has no phi_3d); under
+        # constant_density it is rho_s, under equal_mass it varies with the local sizes.
+        if {"mass_density", "phi_3d"} <= set(t.columns):
+            rho, frac = t["mass_density"].to_numpy(), t["phi_3d"].to_numpy()
+            rho_s = np.where((frac > 0) & (rho > 0), rho / frac, cell.rho_s)
+        else:
+            rho_s = np.full_like(p, cell.rho_s)
+        t["grain_density"] = rho_s
+        inertial = np.where(p > 0, gamma / np.sqrt(p / rho_s), np.nan)
         t["inertial_number"] = inertial
         t["inertial_number_err"] = np.abs(inertial) * np.hypot(
             g_err / np.abs(gamma), 0.5 * t["pressure_err"] / p
