@@ -57,7 +57,7 @@ print(summary.status, summary.averaging_window, f"{summary.timings.steps_per_s:.
 result = lh.analyze(OUT / "point")
 for name in ("phi0", "h", "lambda"):
     print(name, result.estimate(name) or result.reason(name))
-print(result.profiles[["y", "phi_disc", "vx", "vx_err"]].head())
+print(result.profiles[["y", "phi_projected", "vx", "vx_err"]].head())
 assert lh.Analysis.load(OUT / "point").to_dict() == result.to_dict()
 
 # %% [markdown]

@@ -40,6 +40,27 @@ def test_disc_fraction_of_one_disc_is_exact():
     assert phi[0, 0] == pytest.approx(seg / 0.75)
 
 
+def test_covered_fraction_counts_overlaps_once_and_wraps_in_x():
+    from lammps_heap.analysis.profiles import covered_fraction_snapshots, solid_fractions
+
+    edges = np.arange(0.0, 3.01, 0.5)
+    apart = pd.DataFrame({"x": [1.0, 3.0, 4.9], "y": [1.0, 1.0, 2.2], "radius": [0.5, 0.5, 0.4]})
+    exact = disc_fraction_snapshots([apart], 5.0, edges)
+    covered = covered_fraction_snapshots([apart], 5.0, edges)
+    # discs apart (one across the periodic end at x = 5): covered = projected, raster error
+    np.testing.assert_allclose(covered, exact, atol=3e-3)
+    twice = pd.DataFrame({"x": [2.0, 2.0], "y": [1.5, 1.5], "radius": [0.5, 0.5]})
+    np.testing.assert_allclose(
+        covered_fraction_snapshots([twice], 5.0, edges),
+        0.5 * disc_fraction_snapshots([twice], 5.0, edges), atol=3e-3,
+    )  # fmt: skip
+    # the mid-plane section: a sphere of radius 0.5 at z = 0.3 cuts a disc of radius 0.4
+    off = pd.DataFrame({"x": [2.0], "y": [1.5], "z": [0.3], "radius": [0.5]})
+    fractions = solid_fractions([off], 5.0, edges)
+    assert fractions["phi_midplane"].sum() * 0.5 * 5.0 == pytest.approx(math.pi * 0.16)
+    assert fractions["phi_projected"].sum() * 0.5 * 5.0 == pytest.approx(math.pi * 0.25)
+
+
 @pytest.mark.lammps
 def test_reads_the_decks_ave_chunk_file_by_its_header(tiny_run):
     config, out = tiny_run
@@ -73,12 +94,23 @@ def test_run_directory_analysis_text_and_json(tiny_run, capsys):
     for key in ("phi0", "y0", "l_nu", "h", "lambda"):
         assert set(doc[key]) >= {"value", "stderr"}
     assert "creep_window" in doc
-    assert doc["phi_column"] == "phi_disc" and doc["n_snapshots"] == 8
+    assert doc["phi_column"] == "phi_midplane" and doc["n_snapshots"] == 8
+    # phi0 by each 2D definition: the mid-plane section of non-overlapping spheres is a set
+    # of non-overlapping discs inside the projected ones, so midplane <= covered <=
+    # projected (the sum counts overlaps twice)
+    phi0 = {k: doc[f"phi0_{k}"]["value"] for k in ("midplane", "covered", "projected")}
+    assert phi0["midplane"] < phi0["covered"] < phi0["projected"], phi0
+    assert doc["phi0"]["value"] == pytest.approx(phi0["midplane"])
     table = pd.read_csv(out / "profiles.csv")
+    bulk = table[(table["y"] > 2) & (table["y"] < 8)]
+    assert (bulk["phi_midplane"] <= bulk["phi_covered"] + 2e-3).all()
+    assert (bulk["phi_covered"] <= bulk["phi_projected"] + 2e-3).all()
     assert {
         "y",
-        "phi_disc",
-        "phi_disc_err",
+        "phi_projected",
+        "phi_projected_err",
+        "phi_midplane",
+        "phi_covered_err",
         "phi_3d",
         "vx",
         "vx_err",
@@ -110,7 +142,7 @@ def test_run_directory_analysis_text_and_json(tiny_run, capsys):
     assert mass == pytest.approx(80.0, rel=0.02)
     # Bulk disc fraction is the paper's 2D number (0.8-0.9), the slab's 3D one about half.
     bulk = table[(table["y"] > 2) & (table["y"] < 4)]
-    assert 0.75 < bulk["phi_disc"].mean() < 0.95
+    assert 0.75 < bulk["phi_projected"].mean() < 0.95
     assert 0.35 < bulk["phi_3d"].mean() < 0.6
 
 

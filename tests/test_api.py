@@ -118,12 +118,12 @@ def test_an_analysis_is_a_result_object_that_reads_back_as_written(run):
     assert isinstance(phi0, lh.Estimate) and 0.7 < phi0.value < 0.95 and phi0.stderr > 0
     assert result.value("h") == pytest.approx(2 * result.value("l_nu"))
     assert result.estimate("lambda") is None and "creep" in result.reason("lambda")
-    assert isinstance(result.profiles, pd.DataFrame) and "phi_disc_err" in result.profiles
+    assert isinstance(result.profiles, pd.DataFrame) and "phi_projected_err" in result.profiles
     back = lh.Analysis.load(out)
     assert back.to_dict() == result.to_dict()
     assert repr(back.estimates) == repr(result.estimates)  # NaN errors: compared as written
     assert list(back.profiles.columns) == list(result.profiles.columns)
-    table = lh.analyze(result.profiles.rename(columns={"phi_disc": "phi"}))
+    table = lh.analyze(result.profiles.rename(columns={"phi_projected": "phi"}))
     assert table.value("phi0") == pytest.approx(phi0.value, rel=0.05)
 
 

@@ -91,7 +91,7 @@ def test_a_uniform_lattice_gives_uniform_density_disc_fraction_and_contact_stres
     frame = cg.coarse_grain_frame(grains, contacts, y, kernel, length, GAP).fields
     expected = {
         "mass_density": 1.0 / (a * a * GAP),
-        "phi_disc": math.pi * (0.45 * a) ** 2 / a**2,
+        "phi_projected": math.pi * (0.45 * a) ** 2 / a**2,
         "cyy": -force / (a * GAP),
     }
     for name, value in expected.items():
@@ -186,7 +186,7 @@ def test_a_grain_on_the_bed_and_a_sidewall_loads_the_boundaries_through_its_cont
     assert np.abs(fields["cyy"][y < point - 0.1]).max() < 1e-12
     # the bed grain itself carries no mass of the flowing material, but fills the disc area
     assert fields["mass_density"].sum() * dy == pytest.approx(1.0 / area, rel=1e-6)
-    assert fields["phi_disc"].sum() * dy == pytest.approx(2 * math.pi * 0.25 / length, rel=1e-6)
+    assert fields["phi_projected"].sum() * dy == pytest.approx(2 * math.pi * 0.25 / length, rel=1e-6)
     assert fields["wall_fx"].sum() * dy == pytest.approx(-0.2 / area, rel=1e-6)
     assert fields["wall_fn"].sum() * dy == pytest.approx(0.7 / area, rel=1e-6)
     assert fields["wall_contacts"].sum() * dy == pytest.approx(1.0, rel=1e-6)
@@ -206,7 +206,7 @@ def test_the_disc_fraction_tends_to_the_exact_circle_segment_fraction_as_w_goes_
         phi = cg.coarse_grain_frame(grains, None, fine, cg.Kernel("gaussian", width), length, GAP)
         in_bins = np.digitize(fine, edges) - 1
         keep = (in_bins >= 0) & (in_bins < len(centres))
-        sums = np.bincount(in_bins[keep], weights=phi.fields["phi_disc"][keep], minlength=40)
+        sums = np.bincount(in_bins[keep], weights=phi.fields["phi_projected"][keep], minlength=40)
         mean = sums / np.bincount(in_bins[keep], minlength=40)
         errors.append(np.abs(mean - exact).max())
     assert errors[0] > errors[1] > errors[2]

@@ -117,7 +117,7 @@ def figure_plateau(table: pd.DataFrame, profiles: dict[float, pd.DataFrame], y0:
     fig = new_figure((12, 4.8))
     axes = fig.subplots(1, 4)
     for w, t in profiles.items():
-        axes[0].plot(t["phi_disc"], t["y"], "-", lw=1, label=f"w = {w:g} d")
+        axes[0].plot(t["phi_projected"], t["y"], "-", lw=1, label=f"w = {w:g} d")
         axes[1].plot(t["sigma_xy"], t["y"], "-", lw=1, label=f"w = {w:g} d")
         axes[2].semilogx(np.clip(t["vx"], 1e-7, None), t["y"], "-", lw=1, label=f"w = {w:g} d")
     axes[0].set_xlabel(r"$\phi_{disc}$")

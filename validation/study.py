@@ -165,7 +165,7 @@ def _dilation_width(t: pd.DataFrame | None, phi0: float, doc: dict) -> float:
     band is where the solid fraction drops (the tanh fit gives 2.2 l_nu for it)."""
     if t is None or not math.isfinite(phi0):
         return math.nan
-    column = doc.get("phi_column") or "phi_disc"
+    column = doc.get("phi_column") or "phi_projected"
     if column not in t:
         return math.nan
     y, phi = t["y"].to_numpy(), t[column].to_numpy()

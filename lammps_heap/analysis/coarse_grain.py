@@ -14,7 +14,7 @@ Fields at depth y (frame by frame, then averaged over the frames with standard e
     rho(y)     = sum_i m_i psi(y - y_i) / A                    mass density
     p_a(y)     = sum_i m_i v_ia psi(y - y_i) / A               momentum density
     V_a        = <p_a> / <rho>                                 Favre (mass-weighted) velocity
-    phi_disc   = sum_i int chord_i(y') psi(y - y') dy' / L     equatorial-disc area fraction
+    phi_projected   = sum_i int chord_i(y') psi(y - y') dy' / L     equatorial-disc area fraction
     sigma^k_ab = -sum_i m_i (v_ia - V_a)(v_ib - V_b) psi(y - y_i) / A
     sigma^c_ab = -sum_c f_ca b_cb  int_0^1 psi(y - y_i + s b_cy) ds / A
     f_wall,a   = sum_i F^wall_ia psi(y - y_i) / A              sidewall force density
@@ -27,7 +27,7 @@ cumulative distribution (psi at the midpoint when the branch is level). The froz
 the floor and the sidewalls are boundaries: a contact of a mobile grain with one of them
 enters sigma^c with the branch from the contact point to the grain's centre (Weinhart et
 al. 2012, Sec. 3), and its force enters the boundary force densities (``wall_f*`` for the
-sidewalls, ``bed_f*`` for the bed and the floor). Bed grains count in phi_disc (they are
+sidewalls, ``bed_f*`` for the bed and the floor). Bed grains count in phi_projected (they are
 part of the geometry) but not in the mass, momentum and stress of the flowing material.
 The kinetic stress is taken about the time-averaged Favre velocity, so that the window
 averages close the steady momentum balance d sigma_xy/dy + rho g_x + f_wall,x = 0.
@@ -231,7 +231,7 @@ class Frame:
 
 # Fields summed frame by frame (kinetic sums before the mean velocity is removed).
 _SUMS = (
-    "mass_density", "number_density", "phi_disc", "px", "py", "pz",
+    "mass_density", "number_density", "phi_projected", "px", "py", "pz",
     "kxx", "kyy", "kzz", "kxy", "cxx", "cyy", "czz", "cxy",
     "wall_contacts", "wall_fx", "wall_fy", "wall_fn", "bed_fx", "bed_fy",
 )  # fmt: skip
@@ -263,7 +263,7 @@ def coarse_grain_frame(
     out: dict[str, np.ndarray] = {}
     out["mass_density"] = psi @ mass / area
     out["number_density"] = psi @ mobile.astype(float) / area
-    out["phi_disc"] = _disc_fraction(grains, y, kernel, length)
+    out["phi_projected"] = _disc_fraction(grains, y, kernel, length)
     mv = mass[:, None] * v
     for a, k in enumerate("xyz"):
         out[f"p{k}"] = psi @ mv[:, a] / area
@@ -368,7 +368,7 @@ def _wall_contacts(
 def _disc_fraction(
     grains: pd.DataFrame, y: np.ndarray, kernel: Kernel, length: float
 ) -> np.ndarray:
-    """phi_disc(y) = int phi_exact(t) psi(y - t) dt: the exact circle-segment disc fraction
+    """phi_projected(y) = int phi_exact(t) psi(y - t) dt: the exact circle-segment disc fraction
     (lammps_heap.analysis.profiles.disc_fraction_snapshots) in thin slices of
     h = min(DISC_SLICE, w / 8), then averaged with the kernel (midpoint rule: the slices add
     h^2/12 to the kernel's variance, under 0.2 %)."""
@@ -387,7 +387,7 @@ def _disc_fraction(
 @dataclass(frozen=True)
 class CoarseProfiles:
     """Window-averaged coarse-grained profiles: ``table`` has one row per depth y and the
-    binned profiles' column names (mass_density, phi_disc, vx, sigma_xy, ..., wall_fx)
+    binned profiles' column names (mass_density, phi_projected, vx, sigma_xy, ..., wall_fx)
     with a ``<name>_err`` standard error beside each, plus the parts of the stress
     (``sigma_k_*`` kinetic, ``sigma_c_*`` contact) and the bed's force density.
     ``fine``: the same fields (means only) on depths ``refine`` times closer, for
@@ -484,7 +484,7 @@ def average_frames(
         # kernel reaches grains in one frame only has none)
         table[f"{name}_err"] = np.where(count >= 2, err, np.nan)
 
-    for name in ("mass_density", "phi_disc"):
+    for name in ("mass_density", "phi_projected"):
         put(name, stack[name])
     put("number_density", stack["number_density"])
     for k in "xyz":

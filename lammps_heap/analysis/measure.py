@@ -43,6 +43,12 @@ from lammps_heap.outputs import read_ave_chunk, read_contacts, read_snapshots
 from lammps_heap.rundir import raw
 
 CONTACTS_DUMP = "contacts.dump"
+# The 2D solid fraction the tanh fit (h, phi0) uses, of those measured from snapshots
+# (lammps_heap.analysis.profiles, module doc). Default: the mid-plane section, the one
+# nearest the paper's phi0 ~ 0.8 (64 deg, mu_w 0.6, 2670 grains: projected 0.873, covered
+# 0.855, mid-plane 0.775; docs/analysis.md). Without snapshots: phi_disc_centre.
+SOLID_FRACTIONS = ("midplane", "projected", "covered")
+SOLID_FRACTION = "midplane"
 JACKKNIFE_GROUPS = 5  # groups of consecutive blocks of the averaging window (docs/analysis.md)
 DRIFT_PARTS = 3  # successive parts of the averaging window for the drift check
 DECAY_SPAN = 4.0  # d: sliding window of the local decay length of V_x (about 8 bins)
@@ -72,7 +78,7 @@ def coarse_analysis(
     seconds = time.perf_counter() - start
     table = cg.table.copy()
     derive_rheology(table, cell)
-    phi_fit, flowing, creep, mu_fit = fit_profiles(table, "phi_disc", creep_window)
+    phi_fit, flowing, creep, mu_fit = fit_profiles(table, "phi_projected", creep_window)
     top = y_surface if y_surface is not None else (phi_fit["y0"].value if phi_fit.ok else None)
     window = binned.window
     # the balance integrates the fields over depth: on depths w/2 apart at most, then
@@ -274,14 +280,43 @@ def averaging_window(
     )
 
 
+def phi_column_of(table: pd.DataFrame, solid_fraction: str = SOLID_FRACTION) -> str:
+    """The column the tanh fit takes: ``phi_<solid_fraction>`` when the table has it
+    (profiles with snapshots), else the projected sum (a profiles.csv written before the
+    others existed), else ``phi_disc_centre`` (no snapshots)."""
+    if solid_fraction not in SOLID_FRACTIONS:
+        raise AnalysisError(
+            f"solid_fraction = {solid_fraction!r}: must be one of {', '.join(SOLID_FRACTIONS)}"
+        )
+    for column in (f"phi_{solid_fraction}", "phi_projected", "phi_disc_centre"):
+        if column in table:
+            return column
+    raise AnalysisError("the profiles have no solid-fraction column")
+
+
+def fit_each_solid_fraction(table: pd.DataFrame) -> dict[str, fits.FitResult]:
+    """The tanh fit of each measured 2D solid fraction (phi0 by each definition)."""
+    out = {}
+    for name in SOLID_FRACTIONS:
+        column = f"phi_{name}"
+        if column in table:
+            err = table.get(f"{column}_err")
+            out[name] = fits.fit_solid_fraction(
+                table["y"].to_numpy(), table[column], None if err is None else err
+            )
+    return out
+
+
 def analyze_run_dir(
     run_dir: str | Path,
     creep_window: tuple[float, float] | None = None,
     kernel: Kernel | None = None,
+    solid_fraction: str = SOLID_FRACTION,
 ) -> Analysis:
     """Profiles, fits and momentum balance of a run directory's averaging window; with a
     ``kernel``, the same on kernel coarse-grained profiles too (``Analysis.coarse``; needs
-    a run made with output.contacts = true)."""
+    a run made with output.contacts = true). ``solid_fraction``: the 2D solid fraction the
+    tanh fit takes (:data:`SOLID_FRACTIONS`)."""
     run_dir = Path(run_dir)
     if not (run_dir / rundir.CONFIG).exists() or not raw.has_profiles(run_dir):
         raise AnalysisError(
@@ -302,7 +337,7 @@ def analyze_run_dir(
     notes = [note] if note else []
     cell = cell_of(config)
     profiles = build_profiles(chunks, cell, window, snapshots)
-    phi_column = "phi_disc" if snapshots else "phi_disc_centre"
+    phi_column = phi_column_of(profiles.table, solid_fraction)
     if not snapshots:
         notes.append(
             "no snapshots in the window: phi counts each disc at its centre "
@@ -317,7 +352,9 @@ def analyze_run_dir(
     if creep_disp is not None:
         table, _ = creep_diagnostics(table, creep_disp, "vx_disp")
     readings = {**found, "creep_displacement": creep_disp}
-    drift = window_drift(chunks, cell, window, snapshots, creep.window if creep.ok else None)
+    drift = window_drift(
+        chunks, cell, window, snapshots, creep.window if creep.ok else None, phi_column
+    )
     jackknife = block_jackknife(chunks, cell, window, snapshots, profiles.table, phi_column,
                                 creep_window)  # fmt: skip
     coarse = None
@@ -332,6 +369,7 @@ def analyze_run_dir(
         mu_of_i=found["mu_of_i"], balance=balance, systematics=systematics,
         creep_displacement=creep_disp, creep_top=found["creep_top"],
         creep_below_h=found["creep_below_h"], jackknife=jackknife,
+        solid_fractions=fit_each_solid_fraction(table),
         window_systematics=window_systematics(table, readings),
         drift=drift, window=window, n_blocks=profiles.n_blocks,
         n_snapshots=profiles.n_snapshots, notes=tuple(notes), coarse=coarse,
@@ -363,8 +401,11 @@ def window_systematics(
 
 
 # The quantities whose errors include the time-block jackknife (lambda_displacement has
-# its own error, from sub-windows of the displacements).
-JACKKNIFE_QUANTITIES = tuple(q for q in QUANTITIES if q != "lambda_displacement")
+# its own error, from sub-windows of the displacements; phi0 by each definition is the
+# fit's alone, beside the jackknifed phi0 of the definition the tanh fit takes).
+JACKKNIFE_QUANTITIES = tuple(
+    q for q in QUANTITIES if q != "lambda_displacement" and not q.startswith("phi0_")
+)
 
 
 def table_fits(
@@ -425,6 +466,7 @@ def window_drift(
     window: tuple[int, int],
     snapshots: list[pd.DataFrame],
     creep_window: tuple[float, float] | None,
+    phi_column: str = f"phi_{SOLID_FRACTION}",
     parts: int = DRIFT_PARTS,
 ) -> tuple[dict[str, Any], ...]:
     """h, h_v and lambda over successive parts of the averaging window (each a whole
@@ -439,7 +481,7 @@ def window_drift(
     for lo, hi in itertools.pairwise(edges):
         part_snaps = [f for f in snapshots if lo < f.attrs["step"] <= hi]
         profiles = build_profiles(chunks, cell, (lo, hi), part_snaps or None)
-        column = "phi_disc" if part_snaps else "phi_disc_centre"
+        column = phi_column if part_snaps else "phi_disc_centre"
         phi_fit, flowing, creep, _ = fit_profiles(profiles.table, column, creep_window)
 
         def est(fit: fits.FitResult, name: str) -> dict[str, Any]:
@@ -458,7 +500,10 @@ PRECISION_QUANTITIES = ("phi0", "h", "lambda")
 
 
 def precision(
-    run_dir: str | Path, config: SimulationConfig, window: tuple[int, int]
+    run_dir: str | Path,
+    config: SimulationConfig,
+    window: tuple[int, int],
+    solid_fraction: str = SOLID_FRACTION,
 ) -> dict[str, float]:
     """Relative standard errors of phi0, h and lambda over the blocks in ``window`` of a
     run still running (inf for a quantity whose fit fails): what the engine's
@@ -473,7 +518,7 @@ def precision(
         profiles = build_profiles(chunks, cell, window, snapshots)
     except AnalysisError:
         return dict.fromkeys(PRECISION_QUANTITIES, math.inf)
-    column = "phi_disc" if snapshots else "phi_disc_centre"
+    column = phi_column_of(profiles.table, solid_fraction)
     found = table_fits(profiles.table, column)
     jack = block_jackknife(chunks, cell, window, snapshots, profiles.table, column)
     out = {}

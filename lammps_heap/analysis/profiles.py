@@ -7,10 +7,15 @@ from elsewhere.
 
 Conventions (docs, "Profile columns"):
 - Volumes are slab volumes V_bin = L * gap * dy; the 3D volume fraction ``phi_3d`` is the
-  grains' volume per slab volume. The paper's phi0 ~ 0.8 is the 2D area fraction of the
-  grains' equatorial discs, ``phi_disc`` = (disc area in the bin) / (L dy), counted with
-  exact circle-segment areas from the snapshots (``phi_disc_centre`` counts each disc at
-  its centre, which bins narrower than d turn into a layering pattern).
+  grains' volume per slab volume. The paper's phi0 ~ 0.8 is a 2D area fraction, which it
+  does not define further; three are measured from the snapshots (:func:`solid_fractions`):
+  ``phi_projected``, the sum of every grain's full equatorial disc whatever its offset z
+  across the gap (discs offset in z overlap in projection and are counted twice: it can
+  pass the 0.907 of a perfect disc packing); ``phi_midplane``, the section of the grains
+  by the plane z = 0 at the centre of the gap (discs of radius sqrt(r^2 - z^2)); and
+  ``phi_covered``, the part of the plane the projected discs cover (their union, no double
+  counting). ``phi_disc_centre`` counts each full disc at its centre (from the chunks,
+  without snapshots), which bins narrower than d turn into a layering pattern.
 - Velocities are mass weighted (Favre): V = sum(m v) / sum(m).
 - Stress: sigma = -(kinetic + virial) / V_bin, tension positive, the kinetic part taken
   about the local mean flow (including its fluctuations in time): P = -sigma_yy,
@@ -122,6 +127,74 @@ def disc_fraction_snapshots(
     return out
 
 
+COVER_PIXEL = 0.025  # d: the raster of the covered fraction (tests/test_analysis.py)
+SOLID_FRACTIONS = ("phi_projected", "phi_midplane", "phi_covered")
+
+
+def covered_fraction_snapshots(
+    snapshots: list[pd.DataFrame], length: float, edges: np.ndarray, pixel: float = COVER_PIXEL
+) -> np.ndarray:
+    """The fraction of each bin [edges[j], edges[j+1]) x [0, L) that the grains' projected
+    equatorial discs cover (their union: a point under two discs counts once), one row
+    per snapshot, on a raster of ``pixel`` d (pixel centres tested against every disc
+    within reach; periodic in x). Bin edges must be multiples of ``pixel`` apart."""
+    nx = max(1, round(length / pixel))
+    px = length / nx
+    y_lo = float(edges[0])
+    ny = round((float(edges[-1]) - y_lo) / pixel)
+    rows = np.round((np.asarray(edges) - y_lo) / pixel).astype(int)
+    out = np.empty((len(snapshots), len(edges) - 1))
+    for k, frame in enumerate(snapshots):
+        x = frame["x"].to_numpy() % length
+        y = frame["y"].to_numpy()
+        r = frame["radius"].to_numpy()
+        covered = np.zeros((ny, nx), dtype=bool)
+        reach = math.ceil(r.max() / pixel) + 1
+        offs = np.arange(-reach, reach + 1)
+        ci = np.floor(x / px).astype(int)
+        cj = np.floor((y - y_lo) / pixel).astype(int)
+        ii = ci[:, None, None] + offs[None, :, None]
+        jj = cj[:, None, None] + offs[None, None, :]
+        dx = (ii + 0.5) * px - x[:, None, None]
+        dy = (jj + 0.5) * pixel + y_lo - y[:, None, None]
+        inside = (dx**2 + dy**2 <= (r**2)[:, None, None]) & (jj >= 0) & (jj < ny)
+        jj_b = np.broadcast_to(jj, inside.shape)[inside]
+        ii_b = np.broadcast_to(ii, inside.shape)[inside] % nx
+        covered[jj_b, ii_b] = True
+        per_row = covered.mean(axis=1)
+        out[k] = np.add.reduceat(per_row, rows[:-1]) / np.diff(rows)
+    return out
+
+
+def solid_fractions(
+    snapshots: list[pd.DataFrame], length: float, edges: np.ndarray
+) -> dict[str, np.ndarray]:
+    """The three 2D solid fractions of every snapshot per bin (module doc): projected,
+    mid-plane section and covered; each n_snapshots x n_bins. Each snapshot's are kept in
+    its ``attrs`` for these edges, so that a jackknife over snapshots does not redo them."""
+    key = ("solid_fractions", length, tuple(np.round(edges, 9)))
+    todo = [f for f in snapshots if f.attrs.get("solid_fractions_key") != key]
+    if todo:
+        midplane = []
+        for f in todo:
+            z = f["z"].to_numpy() if "z" in f else np.zeros(len(f))
+            r = f["radius"].to_numpy()
+            cut = np.sqrt(np.clip(r**2 - z**2, 0.0, None))
+            midplane.append(f.assign(radius=np.where(cut > 0, cut, 1e-12)))
+        values = {
+            "phi_projected": disc_fraction_snapshots(todo, length, edges),
+            "phi_midplane": disc_fraction_snapshots(midplane, length, edges),
+            "phi_covered": covered_fraction_snapshots(todo, length, edges),
+        }
+        for k, f in enumerate(todo):
+            f.attrs["solid_fractions_key"] = key
+            f.attrs["solid_fractions"] = {name: v[k] for name, v in values.items()}
+    return {
+        name: np.array([f.attrs["solid_fractions"][name] for f in snapshots])
+        for name in SOLID_FRACTIONS
+    }
+
+
 DISPLACEMENT_PARTS = 5  # sub-windows whose spread gives the error of vx_disp
 
 
@@ -204,7 +277,7 @@ def build_profiles(
     errors: bool = True,
 ) -> Profiles:
     """Average the blocks with window[0] < step <= window[1] into profiles with errors,
-    and derive P, tau, mu, shear rate, inertial number, wall friction and phi_disc.
+    and derive P, tau, mu, shear rate, inertial number, wall friction and phi_projected.
     ``errors=False``: means only (every ``_err`` column NaN, no displacement velocity),
     for the jackknife's many partial windows."""
     lo, hi = window
@@ -226,8 +299,8 @@ def build_profiles(
     if snapshots:
         half = cell.bin_width / 2
         edges = np.append(table["y"].to_numpy() - half, table["y"].iloc[-1] + half)
-        phi = disc_fraction_snapshots(snapshots, cell.length, edges)
-        table["phi_disc"], table["phi_disc_err"] = average(phi)
+        for name, phi in solid_fractions(snapshots, cell.length, edges).items():
+            table[name], table[f"{name}_err"] = average(phi)
         n_snap = len(snapshots)
         moved = (
             displacement_velocity(snapshots, edges, cell.length, cell.timestep) if errors else None

@@ -32,6 +32,8 @@ PROFILES_CG_CSV = "profiles_cg.csv"  # the coarse-grained profiles (analyze --co
 # jackknife, lambda_below_h, a window systematic per reading, the tanh fit without the
 # empty bins above the surface. A document without it is older: it loads, and says so.
 SCHEMA = 2
+# profiles.csv columns renamed since (schema 1 called the projected disc sum phi_disc)
+RENAMED_COLUMNS = {"phi_disc": "phi_projected", "phi_disc_err": "phi_projected_err"}
 OLDER_SCHEMA_NOTE = (
     "stored before analysis schema 2 (widened fit errors with a jackknife, lambda_below_h, "
     "the tanh fit without empty bins): errors and h mean what they meant then; analyze again"
@@ -39,6 +41,9 @@ OLDER_SCHEMA_NOTE = (
 # The headline quantities: name -> (the fit that gives it, its parameter there).
 QUANTITIES = {
     "phi0": ("solid_fraction", "phi0"),
+    "phi0_midplane": ("solid_fraction_midplane", "phi0"),
+    "phi0_projected": ("solid_fraction_projected", "phi0"),
+    "phi0_covered": ("solid_fraction_covered", "phi0"),
     "y0": ("solid_fraction", "y0"),
     "l_nu": ("solid_fraction", "l_nu"),
     "h": ("solid_fraction", "h"),
@@ -78,8 +83,11 @@ class FitAccess:
     # ------------------------------------------------------------------ values
     def fit(self, name: str) -> fits.FitResult | None:
         """One fit by its analysis.json name (``solid_fraction``, ``flowing_thickness``,
-        ``creep``, ``creep_displacement``, ``creep_top``, ``mu_of_i``) or field name
-        (``flowing``)."""
+        ``creep``, ``creep_displacement``, ``creep_top``, ``creep_below_h``, ``mu_of_i``,
+        ``solid_fraction_<definition>``) or field name (``flowing``)."""
+        if name.startswith("solid_fraction_"):
+            by_definition = getattr(self, "solid_fractions", {})
+            return by_definition.get(name.removeprefix("solid_fraction_"))
         return getattr(self, FIT_FIELDS.get(name, name), None)
 
     jackknife: dict[str, float]  # quantity -> its time-block jackknife standard error
@@ -126,7 +134,7 @@ class FitAccess:
 class Analysis(FitAccess):
     """Profiles and fits of one run or one table.
 
-    ``phi_column`` says which solid fraction the tanh fit used: ``phi_disc`` (exact disc
+    ``phi_column`` says which solid fraction the tanh fit used: ``phi_projected`` (exact disc
     areas from snapshots), ``phi_disc_centre`` (discs counted at their centres) or ``phi``
     (a user table's own).
     """
@@ -145,6 +153,7 @@ class Analysis(FitAccess):
     creep_below_h: fits.FitResult | None = None  # lambda from y0 - h down a factor 100
     jackknife: dict[str, float] = field(default_factory=dict)
     window_systematics: dict[str, float] = field(default_factory=dict)  # reading -> d
+    solid_fractions: dict[str, fits.FitResult] = field(default_factory=dict)  # phi0 of each
     drift: tuple[dict[str, Any], ...] = ()
     window: tuple[int, int] | None = None
     n_blocks: int = 0
@@ -177,7 +186,7 @@ class Analysis(FitAccess):
             what = "is damaged" if (run_dir / ANALYSIS).exists() else "is missing"
             raise RunDirError(str(run_dir), f"{ANALYSIS} {what} (analyse the run first)")
         try:
-            profiles = pd.read_csv(run_dir / PROFILES_CSV)
+            profiles = pd.read_csv(run_dir / PROFILES_CSV).rename(columns=RENAMED_COLUMNS)
         except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
             raise RunDirError(str(run_dir), f"{PROFILES_CSV} cannot be read ({exc})") from None
         coarse_table = None
@@ -217,7 +226,8 @@ class Analysis(FitAccess):
         return cls(
             source=str(doc.get("source", "")),
             profiles=table.drop(columns=[c for c in BALANCE_COLUMNS if c in table]),
-            phi_column=str(doc.get("phi_column") or "phi_disc"),
+            phi_column=RENAMED_COLUMNS.get(str(doc.get("phi_column")), doc.get("phi_column"))
+            or "phi_projected",
             solid_fraction=fit("solid_fraction", "solid_fraction"),
             flowing=fit("flowing_thickness", "flowing_thickness"),
             creep=fit("creep", "creep"),
@@ -229,6 +239,11 @@ class Analysis(FitAccess):
             creep_below_h=_fit_or_none(stored.get("creep_below_h")),
             jackknife=_jackknife_from_dict(doc),
             window_systematics=_systematics_by_reading(doc),
+            solid_fractions={
+                k.removeprefix("solid_fraction_"): _fit_from_dict("solid_fraction", v)
+                for k, v in stored.items()
+                if k.startswith("solid_fraction_")
+            },
             drift=tuple(doc.get("drift") or ()),
             window=(int(window[0]), int(window[1])) if window else None,
             n_blocks=int(doc.get("n_blocks") or 0),
@@ -278,6 +293,8 @@ def _headline(a: Analysis | CoarseAnalysis) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name in ("phi0", "y0", "l_nu", "h"):
         out[name] = est(name)
+    for definition in getattr(a, "solid_fractions", {}):
+        out[f"phi0_{definition}"] = est(f"phi0_{definition}")
     top, below, disp = a.creep_top, a.creep_below_h, a.creep_displacement
     for name, fit, key in (
         ("lambda", a.creep, "creep_window"),
@@ -307,6 +324,8 @@ def _headline(a: Analysis | CoarseAnalysis) -> dict[str, Any]:
         out["fits"]["creep_top"] = top.to_dict()
     if below is not None:
         out["fits"]["creep_below_h"] = below.to_dict()
+    for definition, fit in getattr(a, "solid_fractions", {}).items():
+        out["fits"][f"solid_fraction_{definition}"] = fit.to_dict()
     return out
 
 
@@ -343,7 +362,7 @@ class CoarseAnalysis(FitAccess):
     of a run's averaging window, made beside the binned ones (``Analysis.coarse``).
 
     ``profiles``: one row per depth (the binned profiles' y), the binned profiles' column
-    names (phi_disc, vx, sigma_xy, mu, inertial_number, ...) with their errors.
+    names (phi_projected, vx, sigma_xy, mu, inertial_number, ...) with their errors.
     ``balance``: the momentum balance of the coarse-grained stresses, smoothed over 2 d as
     the binned one; ``balance_per_bin`` and ``binned_balance_per_bin``: both without any
     smoothing (depth by depth), over the same range (bed layers to the binned y0).
@@ -375,7 +394,7 @@ class CoarseAnalysis(FitAccess):
             "kernel": self.kernel.name, "width": self.kernel.width,
             "n_frames": self.n_frames, "n_contacts": self.n_contacts,
             "seconds": _num(self.seconds),
-            **_headline(self), "phi_column": "phi_disc",
+            **_headline(self), "phi_column": "phi_projected",
         }  # fmt: skip
         for name in ("balance", "balance_per_bin", "binned_balance_per_bin"):
             b = getattr(self, name)

@@ -55,7 +55,7 @@ class ProfileSeries:
 
     @property
     def phi_column(self) -> str:
-        return self.analysis.phi_column or "phi_disc"
+        return self.analysis.phi_column or "phi_projected"
 
     def value(self, name: str) -> float | None:
         """A headline quantity (phi0, y0, l_nu, h, lambda, mu_s, ...), None without a fit."""
