@@ -23,6 +23,7 @@ lines); progress bars follow ``verbose`` (None: on a terminal or in a notebook).
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 
 import pandas as pd
@@ -35,6 +36,7 @@ from lammps_heap.analysis import (
     analyze_table,
     read_profile_table,
 )
+from lammps_heap.analysis.measure import SOLID_FRACTION, SOLID_FRACTIONS
 from lammps_heap.config import Overrides, SimulationConfig, load_config
 from lammps_heap.deck import explain, render_deck, write_deck
 from lammps_heap.errors import ConfigError, LammpsHeapError
@@ -149,31 +151,50 @@ def analyze(
     creep_window: tuple[float, float] | None = None,
     write: bool = True,
     coarse_grain: Kernel | bool = False,
+    solid_fraction: str = SOLID_FRACTION,
 ) -> Analysis:
     """Profiles and the paper's fits of a run directory, a CSV profile table (columns y,
     phi, vx and optionally vx_err, phi_err, mu, inertial_number) or a DataFrame with those
-    columns. ``creep_window`` (y_min, y_max in d) overrides the creep zone's rule. A run
-    directory gets analysis.json and profiles.csv written into it unless ``write=False``.
-    ``coarse_grain``: a :class:`Kernel` (or True: the default Gaussian, w = 0.5 d) also
-    fits kernel coarse-grained profiles of a run directory made with output.contacts =
-    true (``result.coarse``, side by side with the binned fits; profiles_cg.csv)."""
+    columns. ``creep_window`` (y_min, y_max in d) overrides the longest-run reading's
+    window. A run directory gets analysis.json and profiles.csv written into it unless
+    ``write=False``. ``coarse_grain``: a :class:`Kernel` (or True: the default Gaussian,
+    w = 0.5 d) also fits kernel coarse-grained profiles of a run directory made with
+    output.contacts = true (``result.coarse``, side by side with the binned fits;
+    profiles_cg.csv). ``solid_fraction``: the 2D solid fraction the tanh fit takes in a
+    run directory (``midplane``, ``projected`` or ``covered``;
+    lammps_heap.analysis.profiles). ``lammps-heap analyze`` is this function."""
+    if creep_window is not None:
+        lo, hi = (float(v) for v in creep_window)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ConfigError(
+                "{creep_window|--creep-window}", f"{lo:g} {hi:g}",
+                "needs Y_MIN < Y_MAX, both finite (y in d)",
+            )  # fmt: skip
+        creep_window = (lo, hi)
+    if solid_fraction not in SOLID_FRACTIONS:
+        raise ConfigError("{solid_fraction|--solid-fraction}", solid_fraction,
+                          f"must be one of {', '.join(SOLID_FRACTIONS)}")  # fmt: skip
     kernel = Kernel() if coarse_grain is True else (coarse_grain or None)
     if isinstance(source, pd.DataFrame):
         if kernel is not None:
-            raise ConfigError("coarse_grain", "table", "needs a run directory, not a table")
+            raise ConfigError("{coarse_grain|--coarse-grain}", "table",
+                              "needs a run directory, not a table")  # fmt: skip
         return analyze_table(source, source="table", creep_window=creep_window)
     path = Path(source)
     if path.is_dir():
-        result = analyze_run_dir(path, creep_window=creep_window, kernel=kernel)
+        result = analyze_run_dir(
+            path, creep_window=creep_window, kernel=kernel, solid_fraction=solid_fraction
+        )
         if write:
             result.save(path)
         return result
     if path.is_file():
         if kernel is not None:
-            raise ConfigError("coarse_grain", str(path), "needs a run directory, not a table")
+            raise ConfigError("{coarse_grain|--coarse-grain}", str(path),
+                              "needs a run directory, not a table")  # fmt: skip
         table = read_profile_table(path)
         return analyze_table(table, source=str(path), creep_window=creep_window)
-    raise ConfigError("source", str(path), "no such run directory or CSV file")
+    raise ConfigError("{source|PATH}", str(path), "no such run directory or CSV file")
 
 
 def load_results(out: str | Path) -> SweepResults:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import os
 import sys
 from collections.abc import Sequence
@@ -125,30 +124,16 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     import json
 
     from lammps_heap import analysis as an
+    from lammps_heap import api
 
-    path = Path(args.path)
-    window = None
-    if args.creep_window:
-        lo, hi = args.creep_window
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ConfigError(
-                "--creep-window", f"{lo:g} {hi:g}", "needs Y_MIN < Y_MAX, both finite (y in d)"
-            )
-        window = (lo, hi)
     if args.width is not None and not args.coarse_grain:
         raise ConfigError("--width", str(args.width), "is the kernel width of --coarse-grain")
     width = an.coarse_grain.DEFAULT_WIDTH if args.width is None else args.width
-    kernel = an.Kernel(args.kernel, width) if args.coarse_grain else None
-    if path.is_dir():
-        result = an.analyze_run_dir(path, creep_window=window, kernel=kernel)
-        an.write_analysis(result, path)
-    elif path.is_file():
-        if kernel is not None:
-            raise ConfigError("--coarse-grain", str(path), "needs a run directory, not a table")
-        table = an.read_profile_table(path)
-        result = an.analyze_table(table, source=str(path), creep_window=window)
-    else:
-        raise ConfigError("PATH", str(path), "no such run directory or CSV file")
+    kernel = an.Kernel(args.kernel, width) if args.coarse_grain else False
+    result = api.analyze(
+        args.path, creep_window=args.creep_window, coarse_grain=kernel,
+        solid_fraction=args.solid_fraction,
+    )  # fmt: skip
     if args.json:
         print(json.dumps(result.to_dict(), indent=2))
     else:
@@ -305,6 +290,14 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("gaussian", "lucy"),
         default="gaussian",
         help="coarse-graining kernel (default gaussian, cut at 3w)",
+    )
+    analyze.add_argument(
+        "--solid-fraction",
+        choices=("midplane", "projected", "covered"),
+        default="midplane",
+        help="the 2D solid fraction the tanh fit takes in a run directory (default midplane, "
+        "the section at the centre of the gap; projected: the full discs summed; covered: "
+        "their union)",
     )
     analyze.set_defaults(func=cmd_analyze)
 

@@ -174,11 +174,22 @@ def test_relations_fit_lines_per_friction_pair_or_say_why():
                 "geometry.gap": 1.32, "status": "done" if mu_w == 0.6 or t < 30 else "failed",
                 "l_nu": 2.0 * tan + 0.1, "l_nu_err": 0.01,
                 "h": 4.0 * tan, "h_err": 0.1, "lambda": 0.5 * 4.0 * tan + 0.2, "lambda_err": 0.02,
+                "lambda_below_h": 4.0 * tan + 0.5, "lambda_below_h_err": 0.02,
+                "bed_limited": False,
             })  # fmt: skip
-    table = sw.relations_table(pd.DataFrame(rows), ["protocol.theta", "material.mu_w"])
+    # a point whose creep window the bed bends stays out of the lambda lines
+    rows.append({**rows[0], "protocol.theta": 45.0, "l_nu": 2.1, "h": 5.0, "lambda": 40.0,
+                 "lambda_below_h": 40.0, "bed_limited": True})  # fmt: skip
+    axes = ["protocol.theta", "material.mu_w"]
+    table = sw.relations_table(pd.DataFrame(rows), axes)  # the paper's reading by default
     good = table[table["material.mu_w"] == 0.6].set_index("relation")
     assert good.loc["l_nu_vs_tan_theta", "slope"] == pytest.approx(2.0)
     assert good.loc["l_nu_vs_tan_theta", "intercept"] == pytest.approx(0.1)
+    assert good.loc["lambda_vs_h", "y"] == "lambda_below_h"
+    assert good.loc["lambda_vs_h", "slope"] == pytest.approx(1.0)
+    assert good.loc["lambda_vs_h", "n_points"] == 4
+    table = sw.relations_table(pd.DataFrame(rows), axes, reading="lambda")
+    good = table[table["material.mu_w"] == 0.6].set_index("relation")
     assert good.loc["lambda_vs_h", "slope"] == pytest.approx(0.5)
     assert good.loc["lambda_vs_h", "intercept"] == pytest.approx(0.2)
     assert good.loc["lambda_vs_h", "slope_err"] > 0

@@ -56,6 +56,10 @@ QUANTITIES = {
     "mu_2": ("mu_of_i", "mu_2"),
     "I0": ("mu_of_i", "I0"),
 }
+READINGS = ("lambda", "lambda_top", "lambda_below_h", "lambda_displacement")
+# The fewest decay lengths between the bed rows and the bottom of a creep window for the
+# bed not to bend it (FitAccess.bed_limited).
+BED_CLEARANCE = 6.0
 # analysis.json's name of each fit (Analysis.to_dict()["fits"]) -> the Analysis field.
 FIT_FIELDS = {
     "solid_fraction": "solid_fraction",
@@ -91,6 +95,7 @@ class FitAccess:
         return getattr(self, FIT_FIELDS.get(name, name), None)
 
     jackknife: dict[str, float]  # quantity -> its time-block jackknife standard error
+    window_systematics: dict[str, float]  # lambda reading -> its window systematic, d
 
     def estimate(self, name: str) -> fits.Estimate | None:
         """A headline quantity (:data:`QUANTITIES`: phi0, y0, l_nu, h, lambda,
@@ -108,6 +113,26 @@ class FitAccess:
         est = result.params[param]
         jack = self.jackknife.get(name, math.nan)
         return fits.Estimate(est.value, float(np.fmax(est.stderr, jack)))
+
+    def bed_clearance(self, reading: str) -> float:
+        """How far above the bed a lambda reading's window starts, in units of that
+        lambda: (y_lo - 1.5 d) / lambda (NaN without the reading). A window within
+        :data:`BED_CLEARANCE` lambdas of the bed rows is bent by them (:meth:`bed_limited`)."""
+        if reading not in READINGS:
+            raise AnalysisError(f"no lambda reading {reading!r}; one of {', '.join(READINGS)}")
+        est = self.estimate(reading)
+        fit = self.fit(QUANTITIES[reading][0])
+        if est is None or fit is None or fit.window is None or not est.value > 0:
+            return math.nan
+        return (fit.window[0] - fits.BED_LAYERS) / est.value
+
+    def bed_limited(self, reading: str) -> bool:
+        """Whether the bed bends this reading's creep window (:meth:`bed_clearance` below
+        :data:`BED_CLEARANCE`). Calibrated on 72 deg, mu_w 1: on the 100 d pile the
+        windows start 2.6-3.5 lambda above the bed and lambda_top is 10.1 d, on the 180 d
+        pile 10.5-18.6 lambda and 5.0 d (docs/analysis.md, "The bed check")."""
+        clearance = self.bed_clearance(reading)
+        return bool(math.isfinite(clearance) and clearance < BED_CLEARANCE)
 
     def value(self, name: str) -> float:
         """A headline quantity's value (NaN when its fit could not be made)."""
@@ -459,9 +484,6 @@ def _fit_from_dict(name: str, doc: Any) -> fits.FitResult:
         name, True, params, window, n, _float(doc.get("chi2_reduced")),
         scatter=_float(doc.get("scatter")),
     )  # fmt: skip
-
-
-READINGS = ("lambda", "lambda_top", "lambda_below_h", "lambda_displacement")
 
 
 def _jackknife_from_dict(doc: dict[str, Any]) -> dict[str, float]:

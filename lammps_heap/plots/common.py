@@ -23,6 +23,8 @@ LABELS = {
     "vx": r"$V_x/\sqrt{gd}$",
     "phi": r"$\phi$",
     "lambda": r"$\lambda/d$",
+    "lambda_below_h": r"$\lambda/d$, below h (the paper's reading)",
+    "lambda_top": r"$\lambda/d$, top two decades of creep",
     "h": "$h/d$",
     "l_nu": r"$l_\nu/d$",
     "tan": r"$\tan\theta$",

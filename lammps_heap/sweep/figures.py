@@ -96,18 +96,29 @@ def plot_l_nu_vs_tan_theta(
     return plot_line_relation(points, "tan_theta", "l_nu", relation, ax=ax)
 
 
+def _reading(results: SweepResults) -> str:
+    """The lambda reading of a sweep's results (older results.csv: the longest run)."""
+    table = results.combined if "reading" in results.combined else results.table
+    if "reading" in table and len(table) and isinstance(table["reading"].iloc[0], str):
+        return str(table["reading"].iloc[0])
+    return "lambda"
+
+
 def plot_lambda_vs_h(
     results: SweepResults, fixed: str, ax: Axes | None = None, notes: list[str] | None = None
 ) -> Axes:
     """lambda vs h of the flowing points (replicas combined) with the affine fits
     lambda = slope h + intercept, one series per friction pair sharing the value of
-    ``fixed`` (material.mu_g or material.mu_w) that has the most pairs."""
+    ``fixed`` (material.mu_g or material.mu_w) that has the most pairs. lambda is the
+    sweep's reading (``[analysis] reading``, results.csv's ``reading`` column); points
+    whose window the bed bends are drawn open and stay out of the lines."""
     ax = new_axes(ax)
     other = MU_W if fixed == MU_G else MU_G
     groups = list(results.groups())
     if not groups:
         note(notes, "lambda vs h: no points")
         return ax
+    reading = _reading(results)
     counts: dict[float, int] = {}
     for params, _ in groups:
         counts[params[fixed]] = counts.get(params[fixed], 0) + 1
@@ -115,20 +126,28 @@ def plot_lambda_vs_h(
     chosen = [(p, part) for p, part in groups if p[fixed] == value]
     for (params, part), color in zip(chosen, colors(len(chosen)), strict=True):
         flowing = part[(part["status"] == "done") & np.isfinite(part["h"])
-                       & np.isfinite(part["lambda"])]  # fmt: skip
+                       & np.isfinite(part[reading])]  # fmt: skip
         label = f"{SHORT[other]} = {params[other]:g}"
         if flowing.empty:
-            note(notes, f"lambda vs h: {label}: no flowing point with both h and lambda")
+            note(notes, f"lambda vs h: {label}: no flowing point with both h and {reading}")
             continue
+        bed = flowing["bed_limited"].astype(bool) if "bed_limited" in flowing else None
+        if bed is not None and bed.any():
+            ax.errorbar(
+                flowing["h"][bed], flowing[reading][bed], xerr=flowing["h_err"][bed],
+                yerr=flowing[f"{reading}_err"][bed], fmt="o", mfc="none", color=color,
+                label=f"{label}, bed-limited",
+            )  # fmt: skip
+            flowing = flowing[~bed]
         rel = results.relation("lambda_vs_h", params)
         if rel is None or not rel.ok:
             why = rel.reason if rel is not None else "no relation row"
             note(notes, f"lambda vs h: {label}: no affine fit ({why})")
-        plot_line_relation(flowing, "h", "lambda", rel, ax=ax, xerr="h", color=color,
+        plot_line_relation(flowing, "h", reading, rel, ax=ax, xerr="h", color=color,
                            label=label)  # fmt: skip
     ax.set_title(f"{SHORT[fixed]} = {value:g}", fontsize="medium")
     ax.set_xlabel(LABELS["h"])
-    ax.set_ylabel(LABELS["lambda"])
+    ax.set_ylabel(LABELS.get(reading, LABELS["lambda"]))
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize="small", frameon=False)
     return ax

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from lammps_heap.analysis.measure import SOLID_FRACTIONS
 from lammps_heap.config import (
     Overrides,
     SimulationConfig,
@@ -41,6 +42,8 @@ from lammps_heap.errors import ConfigError, did_you_mean
 REPLICAS = "replicas"
 SWEEP_TABLES = ("base", "axes", "points", "analysis")
 PROFILE_KINDS = ("binned", "coarse_grained")
+LAMBDA_READINGS = ("lambda_below_h", "lambda_top", "lambda")  # of analysis.results.READINGS
+ANALYSIS_SETTINGS = ("profiles", "kernel", "width", "reading", "solid_fraction")
 THETA, SEED = "protocol.theta", "protocol.seed"
 
 
@@ -78,11 +81,19 @@ class SweepAnalysis:
         profiles, lammps_heap.analysis.coarse_grain: the points must run with
         ``output.contacts = true``); results.csv says which in its ``profiles`` column.
     kernel, width: the coarse-graining kernel and its width w, d.
+    reading: the lambda reading relations.csv's lambda_vs_h and the figures take:
+        ``lambda_below_h`` (the default: the paper's, from y0 - h down a factor 100 in
+        V_x), ``lambda_top`` (the top two decades below 2 % of the surface V_x) or
+        ``lambda`` (the longest run below it); results.csv carries every reading.
+    solid_fraction: the 2D solid fraction of the tanh fit (h, phi0): ``midplane`` (the
+        default), ``projected`` or ``covered`` (lammps_heap.analysis.profiles).
     """
 
     profiles: str = "binned"
     kernel: str = "gaussian"
     width: float = 0.5
+    reading: str = "lambda_below_h"
+    solid_fraction: str = "midplane"
 
     def __post_init__(self) -> None:
         if self.profiles not in PROFILE_KINDS:
@@ -96,6 +107,12 @@ class SweepAnalysis:
             or not (self.width > 0)
         ):
             raise ConfigError("analysis.width", self.width, "must be a number > 0 (d)")
+        if self.reading not in LAMBDA_READINGS:
+            raise ConfigError("analysis.reading", self.reading,
+                              f"must be one of {', '.join(LAMBDA_READINGS)}")  # fmt: skip
+        if self.solid_fraction not in SOLID_FRACTIONS:
+            raise ConfigError("analysis.solid_fraction", self.solid_fraction,
+                              f"must be one of {', '.join(SOLID_FRACTIONS)}")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -145,11 +162,14 @@ def sweep_from_dict(
             raise ConfigError(name, "...", rule + did_you_mean(name, SWEEP_TABLES))
     analysis_table = data.get("analysis", {})
     if not isinstance(analysis_table, dict):
-        raise ConfigError("analysis", analysis_table, "must be a table (profiles, kernel, width)")
-    unknown = set(analysis_table) - {"profiles", "kernel", "width"}
+        raise ConfigError("analysis", analysis_table,
+                          f"must be a table ({', '.join(ANALYSIS_SETTINGS)})")  # fmt: skip
+    unknown = set(analysis_table) - set(ANALYSIS_SETTINGS)
     if unknown:
-        raise ConfigError(f"analysis.{sorted(unknown)[0]}", "...",
-                          "unknown setting; [analysis] has profiles, kernel and width")  # fmt: skip
+        name = sorted(unknown)[0]
+        raise ConfigError(f"analysis.{name}", "...",
+                          f"unknown setting; [analysis] has {', '.join(ANALYSIS_SETTINGS)}"
+                          + did_you_mean(name, ANALYSIS_SETTINGS))  # fmt: skip
     analysis = SweepAnalysis(**analysis_table)
     base = data.get("base", {})
     if not isinstance(base, dict):

@@ -26,10 +26,12 @@ import numpy as np
 import pandas as pd
 
 from lammps_heap import rundir
-from lammps_heap.analysis import Analysis, analyze_run_dir, fits
-from lammps_heap.analysis.results import FitAccess
+from lammps_heap.analysis import Analysis, Kernel, analyze_run_dir, fits
+from lammps_heap.analysis.results import QUANTITIES as QUANTITY_FITS
+from lammps_heap.analysis.results import SCHEMA, FitAccess
 from lammps_heap.analysis.stats import combine_replicas
 from lammps_heap.errors import ConfigError, LammpsHeapError, StoreError, spell
+from lammps_heap.rundir.raw import has_profiles
 from lammps_heap.sweep.grid import SEED, THETA, Sweep, SweepAnalysis, SweepPoint
 from lammps_heap.sweep.store import (
     FINISHED_OK,
@@ -47,7 +49,14 @@ RESULTS_PARQUET = "results.parquet"
 COMBINED_CSV = "results_combined.csv"
 RELATIONS_CSV = "relations.csv"
 
-QUANTITIES = ("phi0", "y0", "l_nu", "h", "lambda", "mu_s", "mu_2", "I0")
+QUANTITIES = (
+    "phi0", "y0", "l_nu", "h", "h_velocity", "lambda_below_h", "lambda_top", "lambda",
+    "lambda_displacement", "mu_s", "mu_2", "I0", "phi0_midplane", "phi0_projected",
+    "phi0_covered",
+)  # fmt: skip
+# Every lambda reading gets its window systematic and its bed clearance (in lambdas, and
+# whether the bed bends its window) beside it in results.csv.
+READINGS = ("lambda_below_h", "lambda_top", "lambda")
 # Settings that every results row carries, whether swept or not.
 PARAMETERS = (
     "protocol.theta", "material.mu_g", "material.mu_w", "geometry.gap", "protocol.seed",
@@ -55,7 +64,7 @@ PARAMETERS = (
 RELATIONS = (
     ("l_nu_vs_tan_theta", "tan_theta", "l_nu"),  # l_nu = slope tan(theta) + intercept
     ("lambda_vs_h", "h", "lambda"),  # lambda = slope h + intercept (Camenen & Richard)
-)
+)  # "lambda" stands for the sweep's reading ([analysis] reading)
 
 
 def parameter_columns(axes: Sequence[str]) -> list[str]:
@@ -75,9 +84,11 @@ def analyse_point(
     run_dir: Path, settings: SweepAnalysis | None = None
 ) -> tuple[Analysis | None, str]:
     """The analysis of a finished point: the stored one (analysis.json and profiles.csv)
-    when it is newer than summary.json (and holds the coarse-grained fits ``settings``
-    ask for), else computed and written; or None with the reason it could not be made."""
-    from lammps_heap.analysis import ANALYSIS, PROFILES_CSV, Kernel
+    when it is newer than summary.json and what ``settings`` ask for (this schema, this
+    solid fraction, the coarse-grained fits), or when the point has no raw data to
+    analyse again (its notes then say "analyze again"); else computed and written; or
+    None with the reason it could not be made."""
+    from lammps_heap.analysis import ANALYSIS, PROFILES_CSV
 
     settings = settings or SweepAnalysis()
     kernel = (
@@ -92,16 +103,27 @@ def analyse_point(
     ):
         try:
             stored = Analysis.load(run_dir)
-            if kernel is None or (stored.coarse is not None and stored.coarse.kernel == kernel):
-                return stored, ""
+            if _serves(stored, settings, kernel) or not has_profiles(run_dir):
+                return stored, ""  # without raw data, the stored one as it is (notes say)
         except LammpsHeapError:
             pass  # damaged: analyse again
     try:
-        result = analyze_run_dir(run_dir, kernel=kernel)
+        result = analyze_run_dir(run_dir, kernel=kernel, solid_fraction=settings.solid_fraction)
     except (LammpsHeapError, ValueError, KeyError) as exc:
         return None, f"analysis failed: {exc}"
     result.save(run_dir)
     return result, ""
+
+
+def _serves(stored: Analysis, settings: SweepAnalysis, kernel: Kernel | None) -> bool:
+    """Whether a stored analysis is what these settings ask for: of this schema, with the
+    solid fraction asked (where the profiles have it) and the coarse-grained fits asked."""
+    if stored.schema < SCHEMA:
+        return False
+    wanted = f"phi_{settings.solid_fraction}"
+    if wanted in stored.profiles and stored.phi_column != wanted:
+        return False
+    return kernel is None or (stored.coarse is not None and stored.coarse.kernel == kernel)
 
 
 def _fit_reasons(analysis: FitAccess) -> str:
@@ -145,12 +167,29 @@ def results_table(sweep: Sweep, out: Path) -> pd.DataFrame:
             est = analysis.estimate(q) if analysis is not None else None
             row[q] = math.nan if est is None else float(est.value)
             row[f"{q}_err"] = math.nan if est is None else float(est.stderr)
+        row.update(_reading_columns(analysis))
+        row["bed_limited"] = bool(row[f"{sweep.analysis.reading}_bed_limited"])
+        row["reading"] = sweep.analysis.reading
         row["reason"] = _fit_reasons(analysis) if analysis is not None else reason
         row["dir"] = f"{POINTS_DIR}/{point.key}"
         rows.append(row)
         if analysis is None and status in FINISHED_OK:
             logger.info("%s: %s", point.key, reason)
     return pd.DataFrame(rows)
+
+
+def _reading_columns(analysis: FitAccess | None) -> dict[str, Any]:
+    """Each lambda reading's window (lo, hi), window systematic and bed clearance."""
+    row: dict[str, Any] = {}
+    for q in READINGS:
+        fit = analysis.fit(QUANTITY_FITS[q][0]) if analysis is not None else None
+        window = fit.window if fit is not None and fit.ok and fit.window else (math.nan,) * 2
+        row[f"{q}_lo"], row[f"{q}_hi"] = window
+        sys_ = analysis.window_systematics.get(q) if analysis is not None else None
+        row[f"{q}_systematic"] = math.nan if sys_ is None else sys_
+        row[f"{q}_bed_clearance"] = analysis.bed_clearance(q) if analysis is not None else math.nan
+        row[f"{q}_bed_limited"] = analysis.bed_limited(q) if analysis is not None else False
+    return row
 
 
 def _status_of(statuses: Sequence[str]) -> str:
@@ -173,6 +212,10 @@ def combined_table(results: pd.DataFrame, axes: Sequence[str]) -> pd.DataFrame:
         for q in QUANTITIES:
             mean = combine_replicas(ok[q].to_numpy(), ok[f"{q}_err"].to_numpy())
             row[q], row[f"{q}_err"], row[f"{q}_n"] = mean.value, mean.stderr, mean.n
+        if "bed_limited" in part:
+            row["bed_limited"] = bool(ok["bed_limited"].astype(bool).any())
+        if "reading" in part:
+            row["reading"] = part.iloc[0]["reading"]
         reasons = sorted({r for r in part["reason"] if r})
         row["reason"] = " | ".join(reasons)
         rows.append(row)
@@ -189,31 +232,39 @@ def relation_groups(
         yield dict(zip(keys, values, strict=True)), part
 
 
-def relations_table(combined: pd.DataFrame, axes: Sequence[str]) -> pd.DataFrame:
-    """Straight-line fits across angles (fits.fit_line, weighted by the errors of y):
-    l_nu vs tan(theta) and lambda vs h, per friction pair; only points whose replicas are
-    all ``done``. A relation that cannot be fitted gets NaN and a reason."""
+def relations_table(
+    combined: pd.DataFrame, axes: Sequence[str], reading: str = "lambda_below_h"
+) -> pd.DataFrame:
+    """Straight-line fits across angles (fits.fit_line, weighted by the errors of y, under
+    its error rule): l_nu vs tan(theta) and lambda (the ``reading``) vs h, per friction
+    pair; only points whose replicas are all ``done``, and for lambda only those whose
+    window the bed does not bend (``bed_limited``). A relation that cannot be fitted gets
+    NaN and a reason."""
     rows = []
     for params, part in relation_groups(combined, axes):
         flowing = part[part["status"] == "done"].copy()
         flowing["tan_theta"] = np.tan(np.radians(flowing[THETA].astype(float)))
         for name, xcol, ycol in RELATIONS:
+            ycol = reading if ycol == "lambda" else ycol
             sel = flowing[np.isfinite(flowing[xcol]) & np.isfinite(flowing[ycol])]
+            if ycol == reading and "bed_limited" in sel:
+                sel = sel[~sel["bed_limited"].astype(bool)]
             err = sel[f"{ycol}_err"].to_numpy(dtype=float)
             err = err if len(err) and np.all(np.isfinite(err) & (err > 0)) else None
-            row: dict[str, Any] = {"relation": name, **params, "n_points": len(sel)}
+            row: dict[str, Any] = {"relation": name, "y": ycol, **params, "n_points": len(sel)}
             result = fits.fit_line(sel[xcol].to_numpy(float), sel[ycol].to_numpy(float), err)
             for p in ("slope", "intercept"):
                 est = result.params.get(p) if result.ok else None
                 row[p] = est.value if est else math.nan
                 row[f"{p}_err"] = est.stderr if est else math.nan
             row["chi2_reduced"] = result.chi2_reduced if result.ok else math.nan
+            row["scatter"] = result.scatter if result.ok else math.nan
             row["x_min"] = float(sel[xcol].min()) if len(sel) else math.nan
             row["x_max"] = float(sel[xcol].max()) if len(sel) else math.nan
             reason = "" if result.ok else result.reason
             if not result.ok and len(sel) < len(part):
                 reason += f" ({len(part) - len(sel)} of {len(part)} points without both values"
-                reason += " or not all replicas done)"
+                reason += " or not all replicas done, or bed-limited)"
             row["reason"] = reason
             rows.append(row)
     return pd.DataFrame(rows)
@@ -322,7 +373,7 @@ def gather_results(sweep: Sweep, out: str | Path) -> SweepResults:
     adopt_older_points(sweep, out)
     table = results_table(sweep, out)
     combined = combined_table(table, sweep.axes)
-    relations = relations_table(combined, sweep.axes)
+    relations = relations_table(combined, sweep.axes, sweep.analysis.reading)
     results = SweepResults(out, tuple(sweep.axes), table, combined, relations)
     results.save()
     return results
