@@ -186,7 +186,9 @@ def test_a_grain_on_the_bed_and_a_sidewall_loads_the_boundaries_through_its_cont
     assert np.abs(fields["cyy"][y < point - 0.1]).max() < 1e-12
     # the bed grain itself carries no mass of the flowing material, but fills the disc area
     assert fields["mass_density"].sum() * dy == pytest.approx(1.0 / area, rel=1e-6)
-    assert fields["phi_projected"].sum() * dy == pytest.approx(2 * math.pi * 0.25 / length, rel=1e-6)
+    assert fields["phi_projected"].sum() * dy == pytest.approx(
+        2 * math.pi * 0.25 / length, rel=1e-6
+    )
     assert fields["wall_fx"].sum() * dy == pytest.approx(-0.2 / area, rel=1e-6)
     assert fields["wall_fn"].sum() * dy == pytest.approx(0.7 / area, rel=1e-6)
     assert fields["wall_contacts"].sum() * dy == pytest.approx(1.0, rel=1e-6)

@@ -353,10 +353,14 @@ def test_the_committed_66_degree_profile_as_a_csv_gives_the_unpinned_h(tmp_path,
     from .conftest import ROOT
 
     point = ROOT / "validation/store/ladder-mu_w0.3/points/bc9bdc99a51b"
-    table = pd.read_csv(point / "profiles.csv")
+    from lammps_heap.analysis.results import RENAMED_COLUMNS
+
+    table = pd.read_csv(point / "profiles.csv").rename(columns=RENAMED_COLUMNS)
     csv = tmp_path / "profile.csv"
     out = table[["y", "phi_projected", "phi_projected_err", "vx", "vx_err"]]
-    out.rename(columns={"phi_projected": "phi", "phi_projected_err": "phi_err"}).to_csv(csv, index=False)
+    out.rename(columns={"phi_projected": "phi", "phi_projected_err": "phi_err"}).to_csv(
+        csv, index=False
+    )
     assert (table["vx_err"] == 0).any()  # the frozen bed: zero velocity, zero error
     assert cli.main(["analyze", str(csv), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)

@@ -120,6 +120,15 @@ def _errors(err: np.ndarray | None, n: int) -> tuple[np.ndarray | None, bool]:
     return err, True
 
 
+def _stated_chi2(resid: np.ndarray, sigma: np.ndarray, n_params: int) -> float:
+    """chi^2/dof with the stated errors of the residuals of the fit weighted by them alone,
+    over the points whose stated error is > 0 (a zero error says nothing of the scatter);
+    NaN without degrees of freedom."""
+    pos = sigma > 0
+    dof = int(pos.sum()) - n_params
+    return float(np.sum((resid[pos] / sigma[pos]) ** 2) / dof) if dof > 0 else math.nan
+
+
 def scatter_for(chi2_at: Callable[[float], float], dof: int, scale: float) -> float:
     """The extra scatter s >= 0 of the error rule (module doc): the root of
     chi^2(s)/dof = 1, where ``chi2_at(s)`` refits with errors sqrt(sigma_i^2 + s^2) and
@@ -199,10 +208,6 @@ def weighted_line(
         chi2 = chi2_sum / dof if dof > 0 else math.nan
         cov = cov * chi2_sum / max(1, dof)
         return Line(float(a), float(b), cov, chi2, len(x), False, math.sqrt(chi2_sum / max(1, dof)))
-    if np.all(sigma > 0):
-        chi2_stated = solve(weights(0.0))[2] / dof if dof > 0 else math.nan
-    else:
-        chi2_stated = math.inf  # a zero error: only the scatter can weigh that point
     s = 0.0
     if scatter and dof > 0:
         s = scatter_for(lambda s: solve(weights(s))[2] if s > 0 or np.all(sigma > 0)
@@ -210,6 +215,11 @@ def weighted_line(
     if not np.all(sigma > 0) and s == 0.0:
         s = float(sigma[sigma > 0].min())  # no scatter asked for: floor at the smallest
     cov, (a, b), _ = solve(weights(s))
+    pos = sigma > 0
+    chi2_stated = math.nan
+    if pos.sum() > 2 and np.ptp(x[pos]) > 0:
+        coef = np.linalg.lstsq(design[pos] / sigma[pos, None], y[pos] / sigma[pos], rcond=None)
+        chi2_stated = _stated_chi2(y - design @ coef[0], sigma, 2)
     return Line(float(a), float(b), cov, chi2_stated, len(x), absolute, s)
 
 
@@ -258,10 +268,24 @@ def _curve_fit(name, model, x, y, err, p0, bounds, names, window) -> FitResult:
     resid = y - model(x, *popt)
     if sigma is None:
         chi2, s = math.nan, float(np.sqrt(resid @ resid / dof))
-    elif np.all(sigma > 0):
-        chi2 = float(np.sum((resid / sigma) ** 2) / dof)
     else:
-        chi2 = math.inf
+        chi2 = _stated_chi2(resid, sigma, len(popt))
+        pos = sigma > 0
+        if s > 0 and pos.sum() > len(popt):
+            try:  # the best the stated errors alone allow (the fit on the points that have one)
+                best, _ = optimize.curve_fit(
+                    model,
+                    x[pos],
+                    y[pos],
+                    p0=popt,
+                    sigma=sigma[pos],
+                    absolute_sigma=True,
+                    bounds=bounds,
+                    maxfev=20000,
+                )
+                chi2 = _stated_chi2(y - model(x, *best), sigma, len(popt))
+            except (RuntimeError, ValueError):
+                pass
     params = {n: Estimate(float(v), float(e)) for n, v, e in zip(names, popt, perr, strict=True)}
     cov = tuple(tuple(float(c) for c in row) for row in pcov)
     return FitResult(name, True, params, window, len(x), chi2, covariance=cov, scatter=s)

@@ -30,8 +30,11 @@ from lammps_heap.analysis.profiles import (
     momentum_balance,
 )
 from lammps_heap.analysis.results import (
+    ANALYSIS,
     BALANCE_COLUMNS,
+    PROFILES_CSV,
     QUANTITIES,
+    RENAMED_COLUMNS,
     Analysis,
     CoarseAnalysis,
     _num,
@@ -318,6 +321,13 @@ def analyze_run_dir(
     a run made with output.contacts = true). ``solid_fraction``: the 2D solid fraction the
     tanh fit takes (:data:`SOLID_FRACTIONS`)."""
     run_dir = Path(run_dir)
+    if (
+        (run_dir / rundir.CONFIG).exists()
+        and not raw.has_profiles(run_dir)
+        and (run_dir / PROFILES_CSV).exists()
+        and kernel is None
+    ):
+        return refit_stored_profiles(run_dir, creep_window, solid_fraction)
     if not (run_dir / rundir.CONFIG).exists() or not raw.has_profiles(run_dir):
         raise AnalysisError(
             f"{run_dir}: not a run directory with profiles (config.toml, and profiles.dat "
@@ -373,6 +383,58 @@ def analyze_run_dir(
         window_systematics=window_systematics(table, readings),
         drift=drift, window=window, n_blocks=profiles.n_blocks,
         n_snapshots=profiles.n_snapshots, notes=tuple(notes), coarse=coarse,
+    )  # fmt: skip
+
+
+REFIT_NOTE = (
+    "refitted from profiles.csv: the raw data (profile blocks, snapshots) are gone, so "
+    "these errors have no time-block jackknife and phi0 is the projected disc sum's only "
+    "(no mid-plane or covered fraction)"
+)
+
+
+def refit_stored_profiles(
+    run_dir: str | Path,
+    creep_window: tuple[float, float] | None = None,
+    solid_fraction: str = SOLID_FRACTION,
+) -> Analysis:
+    """The analysis of a run directory whose raw data are gone, from its profiles.csv:
+    every fit, reading, window systematic, the bed check, mu(I) and the momentum balance
+    made again from the stored profile means and errors; what needs the blocks or the
+    snapshots (the jackknife, the drift over the window's thirds, the other solid
+    fractions, displacements) is taken from the stored analysis.json where it was made
+    (drift, the displacement fit) or left out, and the notes say so."""
+    run_dir = Path(run_dir)
+    config = load_config(run_dir / rundir.CONFIG)
+    stored = rundir.read_json(run_dir / ANALYSIS) or {}
+    table = pd.read_csv(run_dir / PROFILES_CSV).rename(columns=RENAMED_COLUMNS)
+    table = table.drop(columns=[c for c in BALANCE_COLUMNS if c in table])
+    cell = cell_of(config)
+    derive_rheology(table, cell)
+    phi_column = phi_column_of(table, solid_fraction)
+    found = table_fits(table, phi_column, creep_window)
+    phi_fit = found["solid_fraction"]
+    y_surface = phi_fit["y0"].value if phi_fit.ok else None
+    window = stored.get("window")
+    window = (int(window[0]), int(window[1])) if window else None
+    n_blocks = int(stored.get("n_blocks") or 0)
+    profiles = Profiles(table, window or (0, 0), n_blocks, int(stored.get("n_snapshots") or 0))
+    balance = momentum_balance(profiles, cell, y_min=fits.BED_LAYERS, y_max=y_surface)
+    table, systematics = creep_diagnostics(table, found["creep"])
+    creep_disp = fit_creep_displacement(table, phi_fit, creep_window)
+    if creep_disp is not None:
+        table, _ = creep_diagnostics(table, creep_disp, "vx_disp")
+    notes = [n for n in stored.get("notes") or () if "analyze again" not in n and n != REFIT_NOTE]
+    return Analysis(
+        source=str(run_dir), profiles=table, phi_column=phi_column,
+        solid_fraction=phi_fit, flowing=found["flowing"], creep=found["creep"],
+        mu_of_i=found["mu_of_i"], balance=balance, systematics=systematics,
+        creep_displacement=creep_disp, creep_top=found["creep_top"],
+        creep_below_h=found["creep_below_h"],
+        solid_fractions=fit_each_solid_fraction(table),
+        window_systematics=window_systematics(table, {**found, "creep_displacement": creep_disp}),
+        drift=tuple(stored.get("drift") or ()), window=window, n_blocks=n_blocks,
+        n_snapshots=profiles.n_snapshots, notes=(*notes, REFIT_NOTE),
     )  # fmt: skip
 
 
