@@ -66,17 +66,27 @@ class RunFigures:
 
 
 # ---------------------------------------------------------------------- drawing
+# The lambda readings drawn on the profiles, with their colours and plain-words labels.
+READING_STYLES = (
+    ("lambda_below_h", "creep_below_h", "tab:red", "below h (the paper's)"),
+    ("lambda_top", "creep_top", "tab:green", "top two decades"),
+    ("lambda", "creep", "tab:purple", "longest run"),
+)
+
+
 def plot_run_profiles(
     analysis: Analysis,
     axes: Sequence[Axes] | None = None,
     notes: list[str] | None = None,
     label: str | None = None,
 ) -> list[Axes]:
-    """phi(y), V_x(y) (semi-log) and mu(I) of one run with their fits, on three axes
-    (a new figure when None); ``label`` names the run in the legends."""
+    """phi(y), V_x(y) (semi-log) and mu(I) of one run with their fits, and below them
+    the local decay length of V_x against (y0 - y)/h and against (y0 - y)/h_v, and V_x
+    with every lambda reading's fit, each reading's window marked; on six axes (a new
+    2 x 3 figure when None). ``label`` names the run in the legends."""
     if axes is None:
-        axes = list(new_figure((13, 4.5)).subplots(1, 3))
-    a, b, c = axes
+        axes = list(new_figure((14, 9)).subplots(2, 3).ravel())
+    a, b, c = axes[:3]
     series = [ProfileSeries.of(analysis, label=label or "time average")]
     plot_solid_fraction(series, ax=a, notes=notes)
     plot_velocity(series, ax=b, notes=notes)
@@ -91,10 +101,90 @@ def plot_run_profiles(
     if b.get_legend_handles_labels()[0]:
         b.legend(loc="lower right", fontsize="small", frameon=False)
     plot_mu_of_i(series, ax=c, notes=notes)
+    _mu_depths(analysis, series[0], c)
     a.set_title(_title(analysis, "phi0", "h", r"\phi_0", "h"), fontsize="medium")
-    b.set_title(_title(analysis, "lambda", "h_velocity", r"\lambda", "h_v"), fontsize="medium")
+    b.set_title(
+        _title(analysis, "lambda", "h_velocity", r"\lambda_{longest}", "h_v"), fontsize="medium"
+    )
     c.set_title(_title(analysis, "mu_s", "I0", r"\mu_s", "I_0"), fontsize="medium")
+    if len(axes) >= 6:
+        d, e, f = axes[3:6]
+        for ax, scale, name in ((d, "h", "h"), (e, "h_velocity", "h_v")):
+            plot_decay_length(analysis, scale, name, ax=ax, notes=notes)
+        plot_readings(analysis, ax=f)
     return list(axes)
+
+
+def _mu_depths(analysis: Analysis, series: ProfileSeries, ax: Axes) -> None:
+    """The depth y each mu(I) point comes from, as its colour (a colour bar beside)."""
+    from lammps_heap.plots.profiles import dense_flow_points
+
+    dense = dense_flow_points(series)
+    if dense is None or dense.empty:
+        return
+    dots = ax.scatter(dense["inertial_number"], dense["mu"], c=dense["y"], s=14,
+                      cmap="viridis", zorder=3)  # fmt: skip
+    bar = ax.figure.colorbar(dots, ax=ax, pad=0.01)
+    bar.set_label(LABELS["y"] + " of the point")
+
+
+def plot_decay_length(
+    analysis: Analysis,
+    scale: str = "h",
+    scale_label: str = "h",
+    ax: Axes | None = None,
+    notes: list[str] | None = None,
+) -> Axes:
+    """The local decay length ell = 1/(d ln V_x/dy) (profiles.csv decay_length) against
+    (y0 - y)/``scale`` (h by the tanh fit, or h_velocity), with each lambda reading's
+    window shaded and its lambda drawn across it."""
+    ax = new_axes(ax)
+    t = analysis.profiles
+    y0, depth = analysis.estimate("y0"), analysis.estimate(scale)
+    if y0 is None or depth is None or not depth.value > 0 or "decay_length" not in t:
+        note(notes, f"decay length against (y0 - y)/{scale_label}: no y0, {scale_label} or "
+             "decay length")  # fmt: skip
+        return ax
+    x = (y0.value - t["y"]) / depth.value
+    good = np.isfinite(t["decay_length"]) & (x > 0)
+    ax.errorbar(x[good], t["decay_length"][good], yerr=t["decay_length_err"][good], fmt=".",
+                ms=3, elinewidth=0.5, color="k", label="local decay length")  # fmt: skip
+    for name, fit_name, color, words in READING_STYLES:
+        fit, est = analysis.fit(fit_name), analysis.estimate(name)
+        if fit is None or est is None or fit.window is None:
+            continue
+        lo, hi = sorted((y0.value - w) / depth.value for w in fit.window)
+        ax.axvspan(lo, hi, color=color, alpha=0.12)
+        ax.plot([lo, hi], [est.value, est.value], "-", lw=2, color=color,
+                label=f"$\\lambda$ {words}: {est.value:.3g} d")  # fmt: skip
+    ax.set_xlabel(f"$(y_0 - y)/{scale_label}$")
+    ax.set_ylabel(r"$-1/(d \ln V_x/dy)$ / $d$")
+    finite = t["decay_length"][good]
+    if len(finite):
+        ax.set_ylim(0, min(float(finite.quantile(0.95)) * 1.5, 60.0))
+    ax.legend(fontsize="x-small", frameon=False)
+    return ax
+
+
+def plot_readings(analysis: Analysis, ax: Axes | None = None) -> Axes:
+    """V_x(y) in semi-log axes with the fit of every lambda reading over its window."""
+    ax = new_axes(ax)
+    t = analysis.profiles
+    sel = t[(t["vx"] > 0) & (t["vx"] > t.get("vx_err", 0))]
+    ax.plot(sel["vx"], sel["y"], "-", lw=1, color="k", label="time average")
+    for _name, fit_name, color, words in READING_STYLES:
+        fit = analysis.fit(fit_name)
+        if fit is None or not fit.ok or fit.window is None:
+            continue
+        y = np.linspace(*fit.window, 50)
+        v = fit["v0"].value * np.exp((y - fit["y_ref"].value) / fit["lambda"].value)
+        ax.plot(v, y, "--", lw=2, color=color, label=f"{words}: {fit['lambda'].value:.3g} d")
+    ax.set_xscale("log")
+    ax.set_xlabel(LABELS["vx"])
+    ax.set_ylabel(LABELS["y"])
+    ax.set_title("the lambda readings", fontsize="medium")
+    ax.legend(fontsize="x-small", frameon=False, loc="lower right")
+    return ax
 
 
 def _title(analysis: Analysis, first: str, second: str, tex1: str, tex2: str) -> str:
