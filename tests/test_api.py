@@ -206,11 +206,16 @@ def test_a_sweep_store_written_before_is_read(tmp_path):
                 continue
             (point / "analysis.json").touch()  # newer than summary.json, as the sweep left it
             assert sw.stored_status(point) == "done"
+            stored = json.loads((point / "analysis.json").read_text())
             analysis, reason = sw.analyse_point(point)
             assert analysis is not None, reason
-            stored = json.loads((point / "analysis.json").read_text())
-            assert analysis.value("phi0") == stored["phi0"]["value"]
-            assert analysis.estimate("h").stderr == stored["h"]["stderr"]
+            if stored.get("schema", 1) >= 2:
+                assert analysis.to_dict()["h"] == stored["h"]  # served as stored
+                continue
+            # no raw data in the store: refitted from its profiles.csv, and said so
+            assert analysis.schema == 2 and analysis.estimate("lambda_below_h") is not None
+            assert any("refitted from profiles.csv" in n for n in analysis.notes)
+            assert abs(analysis.value("y0") - stored["y0"]["value"]) < 1.0
 
 
 # ------------------------------------------------------------------------- as a user would

@@ -31,7 +31,6 @@ from lammps_heap.analysis.results import QUANTITIES as QUANTITY_FITS
 from lammps_heap.analysis.results import SCHEMA, FitAccess
 from lammps_heap.analysis.stats import combine_replicas
 from lammps_heap.errors import ConfigError, LammpsHeapError, StoreError, spell
-from lammps_heap.rundir.raw import has_profiles
 from lammps_heap.sweep.grid import SEED, THETA, Sweep, SweepAnalysis, SweepPoint
 from lammps_heap.sweep.store import (
     FINISHED_OK,
@@ -85,8 +84,8 @@ def analyse_point(
 ) -> tuple[Analysis | None, str]:
     """The analysis of a finished point: the stored one (analysis.json and profiles.csv)
     when it is newer than summary.json and what ``settings`` ask for (this schema, this
-    solid fraction, the coarse-grained fits), or when the point has no raw data to
-    analyse again (its notes then say "analyze again"); else computed and written; or
+    solid fraction, the coarse-grained fits); else computed and written (refitted from
+    profiles.csv where the raw data are gone: analysis.measure.refit_stored_profiles); or
     None with the reason it could not be made."""
     from lammps_heap.analysis import ANALYSIS, PROFILES_CSV
 
@@ -103,8 +102,8 @@ def analyse_point(
     ):
         try:
             stored = Analysis.load(run_dir)
-            if _serves(stored, settings, kernel) or not has_profiles(run_dir):
-                return stored, ""  # without raw data, the stored one as it is (notes say)
+            if _serves(stored, settings, kernel):
+                return stored, ""
         except LammpsHeapError:
             pass  # damaged: analyse again
     try:
