@@ -36,11 +36,38 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+import lammps_heap as lh
 from lammps_heap import plots
 from lammps_heap.analysis import fits
+from lammps_heap.analysis.stats import combine_replicas
 
 HERE = Path(__file__).resolve().parent
 FLOWING = ("done",)
+
+
+# The headline quantities read from each point's analysis.json, and the lambda readings
+# with the analysis.json key of their window.
+QUANTITIES = (
+    "phi0", "phi0_midplane", "phi0_projected", "phi0_covered", "y0", "l_nu", "h",
+    "h_velocity", "lambda_below_h", "lambda_top", "lambda", "lambda_displacement", "mu_s",
+    "mu_2", "I0",
+)  # fmt: skip
+READINGS = (
+    ("lambda_below_h", "creep_below_h_window"), ("lambda_top", "creep_top_window"),
+    ("lambda", "creep_window"), ("lambda_displacement", "creep_displacement_window"),
+)  # fmt: skip
+READING_WORDS = {
+    "lambda_below_h": "below h (the paper's reading)",
+    "lambda_top": "top two decades of creep",
+    "lambda": "longest creep run",
+    "lambda_displacement": "longest run, displacements",
+}
+# A configuration: what makes two points replicas of each other (all but the seed).
+CONFIG_KEY = ("mu_g", "mu_w", "gap", "d_max", "count", "mass_model", "theta", "reading")
+
+
+def _float(x) -> float:
+    return math.nan if x is None else float(x)
 
 
 def _value(doc: dict, key: str) -> tuple[float, float]:
@@ -71,15 +98,25 @@ def point_row(path: Path) -> dict | None:
         "reading": reading(_json(path / "point.json")),
         "status": summary.get("status", "pending"),
     }
-    for key in ("phi0", "y0", "l_nu", "h", "lambda", "h_velocity", "mu_s", "mu_2", "I0",
-                "lambda_displacement"):  # fmt: skip
+    for key in QUANTITIES:
         row[key], row[f"{key}_err"] = _value(doc, key)
-    row["lambda_sys"] = doc.get("lambda_systematic") or math.nan
-    row["lambda_displacement_sys"] = doc.get("lambda_displacement_systematic") or math.nan
-    disp_window = doc.get("creep_displacement_window") or [math.nan, math.nan]
-    row["creep_disp_lo"], row["creep_disp_hi"] = disp_window
-    window = doc.get("creep_window") or [math.nan, math.nan]
-    row["creep_lo"], row["creep_hi"] = window
+        entry = doc.get(key) or {}
+        row[f"{key}_err_fit"] = _float(entry.get("stderr_fit"))
+        row[f"{key}_err_jackknife"] = _float(entry.get("stderr_jackknife"))
+    analysis = lh.Analysis.load(path) if (path / "profiles.csv").exists() else None
+    for name, window_key in READINGS:
+        row[f"{name}_sys"] = _float(doc.get(f"{name}_systematic"))
+        row[f"{name}_lo"], row[f"{name}_hi"] = doc.get(window_key) or [math.nan, math.nan]
+        row[f"{name}_bed_clearance"] = (
+            analysis.bed_clearance(name) if analysis is not None else math.nan
+        )
+        row[f"{name}_bed_limited"] = bool(analysis is not None and analysis.bed_limited(name))
+    # h by the tanh fit of each 2D solid fraction (the study fits the projected sum)
+    for definition in ("midplane", "covered"):
+        fit = (doc.get("fits") or {}).get(f"solid_fraction_{definition}") or {}
+        row[f"h_{definition}"] = _float((fit.get("h") or {}).get("value"))
+    row["raw_data"] = (path / "raw").is_dir()
+    row["schema"] = doc.get("schema", 1)
     drift = [(_value(p, "lambda")[0]) for p in doc.get("drift") or []]
     row["lambda_drift"] = ";".join(f"{v:.3g}" for v in drift)
     steps = summary.get("steps") or {}
@@ -98,10 +135,6 @@ def point_row(path: Path) -> dict | None:
     profiles = pd.read_csv(path / "profiles.csv") if (path / "profiles.csv").exists() else None
     row["surface_temperature"] = _surface_temperature(profiles, row["y0"])
     row["dilation_width"] = _dilation_width(profiles, row["phi0"], doc)
-    row["creep_reaches_bed"] = _creep_reaches_bed(profiles, row["y0"])
-    # lambda over the top two decades of creep: the package's lambda_top (analysis.json)
-    row["lambda_upper"], row["lambda_upper_err"] = _value(doc, "lambda_top")
-    row["creep_upper_lo"], row["creep_upper_hi"] = doc.get("creep_top_window") or [math.nan] * 2
     return row
 
 
@@ -129,23 +162,10 @@ def _core_hours(run_log: Path) -> float:
     return (seconds + lost * seconds / steps) / 3600
 
 
-BED_CHECK_HEIGHT = 5.0  # d above the floor
-BED_CHECK_FRACTION = 1e-4  # of V_x at the free surface: two decades below the creep top
-
-
-def _creep_reaches_bed(t: pd.DataFrame | None, y0: float) -> bool | None:
-    """True when V_x 5 d above the floor is still above 1e-4 of its surface value: the
-    creep has not decayed before the bed, whose rigid rows then set its lower part (the
-    pile is too shallow for this flow)."""
-    if t is None or not math.isfinite(y0):
-        return None
-    near_bed = float(np.interp(BED_CHECK_HEIGHT, t["y"], t["vx"]))
-    return bool(near_bed > BED_CHECK_FRACTION * float(np.interp(y0, t["y"], t["vx"])))
-
-
 # What a ladder varies: a point whose sweep also varies anything else is a test of a
-# reading of the paper (readings-68.toml), not a ladder point.
-LADDER_AXES = ("protocol.theta", "material.mu_g", "material.mu_w")
+# reading of the paper (readings-68.toml), not a ladder point. A seed replica
+# (replicas.toml) is a ladder point: the replicas of one configuration are combined.
+LADDER_AXES = ("protocol.theta", "material.mu_g", "material.mu_w", "protocol.seed")
 
 
 def reading(point: dict) -> str:
@@ -219,42 +239,89 @@ def collect(stores: list[Path]) -> pd.DataFrame:
     return table.sort_values(["mu_g", "mu_w", "gap", "theta"]).reset_index(drop=True)
 
 
-def relations(table: pd.DataFrame) -> pd.DataFrame:
-    """Affine fits per friction pair and reading over the flowing points.
+def combine(table: pd.DataFrame) -> pd.DataFrame:
+    """One row per configuration (:data:`CONFIG_KEY`: all but the seed), the seed
+    replicas combined by the package's one rule (lammps_heap.analysis.stats.
+    combine_replicas: the mean, with the larger of the propagated error and the spread
+    over sqrt(n)); a configuration of one seed keeps its row as it is. ``n_seeds`` says
+    how many finished seeds entered (unfinished ones are left out until they finish); a
+    reading is bed-limited when any replica's is."""
+    rows = []
+    for _, group in table.groupby(list(CONFIG_KEY), sort=False, dropna=False):
+        finished = group[group["status"].isin(FLOWING)]
+        part = finished if len(finished) else group.iloc[:1]  # unfinished seeds wait
+        row = part.iloc[0].to_dict()
+        row["n_seeds"] = len(part)
+        row["seeds"] = ";".join(str(s) for s in part["seed"])
+        if len(part) > 1:
+            for key in QUANTITIES:
+                mean = combine_replicas(part[key].to_numpy(), part[f"{key}_err"].to_numpy())
+                row[key], row[f"{key}_err"] = mean.value, mean.stderr
+            for name, _ in READINGS:
+                row[f"{name}_sys"] = float(part[f"{name}_sys"].mean())
+                row[f"{name}_bed_limited"] = bool(part[f"{name}_bed_limited"].any())
+        rows.append(row)
+    return pd.DataFrame(rows).reset_index(drop=True)
+
+
+REPLICA_QUANTITIES = (
+    "phi0_projected", "phi0_midplane", "phi0_covered", "h", "h_velocity", "lambda_below_h",
+    "lambda_top", "lambda", "lambda_displacement", "mu_s", "mu_2", "I0",
+)  # fmt: skip
+
+
+def replica_spread(table: pd.DataFrame) -> pd.DataFrame:
+    """For every configuration run with more than one seed and every quantity: the
+    replica mean, the replica standard deviation (n - 1), the mean stated error of one
+    replica, their ratio (near 1 when the error bars are honest), the same ratio for the
+    fit's error alone (stderr_fit) and for the jackknife's alone where it was made."""
+    rows = []
+    flowing = table[table["status"].isin(FLOWING)]
+    for key, part in flowing.groupby(list(CONFIG_KEY), sort=False, dropna=False):
+        if len(part) < 2:
+            continue
+        base = dict(zip(CONFIG_KEY, key, strict=True))
+        for q in REPLICA_QUANTITIES:
+            values = part[q].to_numpy(float)
+            good = np.isfinite(values)
+            if good.sum() < 2:
+                continue
+            sd = float(np.std(values[good], ddof=1))
+            err = float(np.nanmean(part[f"{q}_err"].to_numpy(float)[good]))
+            fit = float(np.nanmean(part[f"{q}_err_fit"].to_numpy(float)[good]))
+            jack = part[f"{q}_err_jackknife"].to_numpy(float)[good]
+            jack_mean = float(np.nanmean(jack)) if np.isfinite(jack).any() else math.nan
+            rows.append({
+                **base, "quantity": q, "n_seeds": int(good.sum()),
+                "seeds": ";".join(str(s) for s in part["seed"][good]),
+                "mean": float(values[good].mean()), "sd": sd, "stated_err": err,
+                "sd_over_err": sd / err if err > 0 else math.nan,
+                "sd_over_fit_err": sd / fit if fit > 0 else math.nan,
+                "sd_over_jackknife_err": sd / jack_mean if jack_mean > 0 else math.nan,
+            })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def relations(combined: pd.DataFrame) -> pd.DataFrame:
+    """Affine fits per friction pair and reading over the flowing configurations (seed
+    replicas combined, :func:`combine`), for every lambda reading against h (tanh) and
+    h_v (velocity), and l_nu against tan(theta).
 
     Each lambda relation is fitted twice (column ``weights``): with lambda's statistical
     error alone, and with its statistical error and window systematic in quadrature.
-    Where the points scatter more than their errors allow (chi2/dof > 1) the slope and
-    intercept errors are scaled by sqrt(chi2/dof) (the Birge ratio, column
-    ``error_scale``), so a line never claims more precision than its own scatter.
+    fits.fit_line's error rule widens every point's error by the same extra scatter when
+    the points miss the line by more than their errors (``scatter``; chi2_reduced is that
+    of the stated errors), so a line never claims more precision than its own scatter. A
+    configuration whose reading is bed-limited stays out of that reading's lines.
     """
     rows = []
-    flowing = table[table["status"].isin(FLOWING)]
-    flowing = flowing.assign(
-        tan_theta=np.tan(np.radians(flowing["theta"])),
-        lambda_total=np.hypot(flowing["lambda_err"], flowing["lambda_sys"].fillna(0)),
-        lambda_displacement_total=np.hypot(flowing["lambda_displacement_err"],
-                                           flowing["lambda_displacement_sys"].fillna(0)),
-    )  # fmt: skip
-    fits_to_make = []
-    for total in (False, True):
-        t = "_total" if total else "_err"
-        weights = "statistical+window" if total else "statistical"
-        fits_to_make += [
-            ("lambda_vs_h", "h", "lambda", "lambda" + t, weights),
-            ("lambda_vs_h_velocity", "h_velocity", "lambda", "lambda" + t, weights),
-            ("lambda_displacement_vs_h", "h", "lambda_displacement",
-             "lambda_displacement" + t, weights),
-        ]  # fmt: skip
-    fits_to_make += [
-        ("lambda_upper_vs_h", "h", "lambda_upper", "lambda_upper_err", "statistical"),
-        ("lambda_upper_vs_h_velocity", "h_velocity", "lambda_upper", "lambda_upper_err",
-         "statistical"),
-        ("l_nu_vs_tan_theta", "tan_theta", "l_nu", "l_nu_err", "statistical"),
-    ]  # fmt: skip
-    # A pile too shallow for its creep zone (the creep still fast at the bed) has no
-    # lambda of its own: its l_nu counts, its lambda does not.
-    deep_enough = ~flowing["creep_reaches_bed"].fillna(False).astype(bool)
+    flowing = combined[combined["status"].isin(FLOWING)]
+    flowing = flowing.assign(tan_theta=np.tan(np.radians(flowing["theta"])))
+    fits_to_make = [("l_nu_vs_tan_theta", "tan_theta", "l_nu", False)]
+    for name, _ in READINGS:
+        for x in ("h", "h_velocity"):
+            for total in (False, True):
+                fits_to_make.append((f"{name}_vs_{x}", x, name, total))
     groups = list(flowing.groupby(["mu_g", "mu_w", "reading"]))
     # Every wall friction together (reading "all mu_w", mu_w NaN): does one line hold
     # whatever mu_w, against h or against h_v?
@@ -264,22 +331,24 @@ def relations(table: pd.DataFrame) -> pd.DataFrame:
     for (mu_g, mu_w, read), part in groups:
         if len(part) < 2:  # a single test of a reading: no line (its row is in points)
             continue
-        for name, x, y, err, weights in fits_to_make:
-            good = part[np.isfinite(part[x]) & np.isfinite(part[y]) & (part[err] > 0)]
+        for name, x, y, total in fits_to_make:
+            err = part[f"{y}_err"]
+            if total:
+                err = np.hypot(err, part[f"{y}_sys"].fillna(0))
+            good = np.isfinite(part[x]) & np.isfinite(part[y]) & (err > 0)
             if y != "l_nu":
-                good = good[deep_enough.loc[good.index]]
-            fit = fits.fit_line(good[x], good[y], good[err])
+                good &= ~part[f"{y}_bed_limited"].astype(bool)
+            sel = part[good]
+            fit = fits.fit_line(sel[x], sel[y], err[good])
             row = {"relation": name, "mu_g": mu_g, "mu_w": mu_w, "reading": read,
-                   "weights": weights, "gap": float(part["gap"].iloc[0]),
-                   "n_points": len(good)}  # fmt: skip
+                   "weights": "statistical+window" if total else "statistical",
+                   "gap": float(part["gap"].iloc[0]), "n_points": len(sel)}  # fmt: skip
             if fit.ok:
-                chi2 = fit.chi2_reduced
-                birge = math.sqrt(max(1.0, chi2)) if np.isfinite(chi2) else 1.0
-                row.update(slope=fit["slope"].value, slope_err=fit["slope"].stderr * birge,
+                row.update(slope=fit["slope"].value, slope_err=fit["slope"].stderr,
                            intercept=fit["intercept"].value,
-                           intercept_err=fit["intercept"].stderr * birge,
-                           chi2_reduced=chi2, error_scale=birge,
-                           x_min=float(good[x].min()), x_max=float(good[x].max()))  # fmt: skip
+                           intercept_err=fit["intercept"].stderr,
+                           chi2_reduced=fit.chi2_reduced, scatter=fit.scatter,
+                           x_min=float(sel[x].min()), x_max=float(sel[x].max()))  # fmt: skip
             else:
                 row["reason"] = fit.reason
             rows.append(row)
@@ -300,13 +369,14 @@ def _save(fig: Figure, out: Path, name: str) -> None:
 
 
 def _series(table: pd.DataFrame, stores: dict[str, Path]) -> list[plots.ProfileSeries]:
+    """The profiles of each row's point (for combined replicas, the first seed's)."""
     out = []
-    for _, row in table.iterrows():
+    for (_, row), label in zip(table.iterrows(), _labels(table), strict=True):
         path = stores[row["store"]] / "points" / row["hash"]
         if not (path / "profiles.csv").exists() or not (path / "analysis.json").exists():
             continue
         out.append(plots.ProfileSeries(
-            label=rf"$\theta = {row['theta']:g}^\circ$", name=f"{row['theta']:g} deg",
+            label=label, name=f"{row['theta']:g} deg, {row['count']} grains",
             theta=float(row["theta"]), profiles=pd.read_csv(path / "profiles.csv"),
             analysis=_json(path / "analysis.json"),
         ))  # fmt: skip
@@ -323,14 +393,18 @@ def _paper_profiles(series, part: pd.DataFrame, rel: pd.DataFrame, mu_g, mu_w, o
     in an inset) for one friction pair."""
     colors = plots._colors(len(series))
     fig, (ax,) = _figure(size=(5.5, 5.0))
-    inset = ax.inset_axes((0.58, 0.1, 0.38, 0.32))
+    # the inset sits over the dilute top (phi < 0.45 above the surface), not the bulk
+    inset = ax.inset_axes((0.1, 0.62, 0.36, 0.3))
     for s, color in zip(series, colors, strict=True):
         t, y0 = s.profiles, s.value("y0")
-        ax.plot(t[s.phi_column], t["y"] - y0, "-", lw=1.0, color=color, label=s.label)
-    ax.set(xlabel=r"$\phi$", ylabel=r"$(y - y_0)/d$", ylim=(-40, 15), xlim=(0, 1.0))
-    ax.legend(loc="upper left", fontsize="x-small", frameon=False)
+        ax.errorbar(t[s.phi_column], t["y"] - y0, xerr=t.get(f"{s.phi_column}_err"), fmt="-",
+                    lw=1.0, elinewidth=0.5, color=color, label=s.label)  # fmt: skip
+    ax.set(xlabel=r"$\phi$ (projected disc sum)", ylabel=r"$(y - y_0)/d$", ylim=(-40, 15),
+           xlim=(0, 1.0))  # fmt: skip
+    ax.legend(loc="lower left", fontsize="x-small", frameon=False)
     tan = np.tan(np.radians(part["theta"]))
-    inset.errorbar(tan, part["l_nu"], yerr=part["l_nu_err"], fmt="o", ms=3, color="k")
+    inset.errorbar(tan, part["l_nu"], yerr=part["l_nu_err"], fmt="o", ms=3, capsize=2,
+                   color="k")  # fmt: skip
     r = rel[(rel["relation"] == "l_nu_vs_tan_theta") & np.isclose(rel["mu_g"], mu_g)
             & np.isclose(rel["mu_w"], mu_w) & (rel["reading"] == "default")]  # fmt: skip
     if len(r) and np.isfinite(r.iloc[0].get("slope", math.nan)):
@@ -358,9 +432,16 @@ def _paper_profiles(series, part: pd.DataFrame, rel: pd.DataFrame, mu_g, mu_w, o
     _save(fig, out, f"fig3_velocity_{_pair(mu_g, mu_w)}")
 
 
-def figures(table: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out: Path):
+def _labels(part: pd.DataFrame) -> list[str]:
+    """theta = X deg for each row, with the pile's depth where two rows share an angle."""
+    shared = part["theta"].duplicated(keep=False)
+    return [rf"$\theta = {t:g}^\circ$" + (f", {c} grains" if dup else "")
+            for t, c, dup in zip(part["theta"], part["count"], shared, strict=True)]  # fmt: skip
+
+
+def figures(combined: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out: Path):
     notes: list[str] = []
-    base = table[(table["status"].isin(FLOWING)) & (table["reading"] == "default")]
+    base = combined[(combined["status"].isin(FLOWING)) & (combined["reading"] == "default")]
     for (mu_g, mu_w), part in base.groupby(["mu_g", "mu_w"]):
         series = _series(part, stores)
         if not series:
@@ -377,7 +458,7 @@ def figures(table: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out
                 c.errorbar(t["decay_length"][ok], t["y"][ok], xerr=t["decay_length_err"][ok],
                            fmt=".-", ms=3, lw=0.8, elinewidth=0.5, color=color,
                            label=s.label)  # fmt: skip
-        c.set(xlabel=r"local decay length $1/(d \ln V_x/dy)$ / d", ylabel="y/d", xlim=(0, 20))
+        c.set(xlabel=r"local decay length $1/(d \ln V_x/dy)$ / d", ylabel="y/d", xlim=(0, 25))
         c.legend(fontsize="x-small", frameon=False)
         fig.suptitle(rf"$\mu_g = {mu_g:g}$, $\mu_w = {mu_w:g}$")
         _save(fig, out, f"profiles_{_pair(mu_g, mu_w)}")
@@ -391,29 +472,29 @@ def figures(table: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out
         _save(fig, out, f"mu_of_i_{_pair(mu_g, mu_w)}")
         _paper_profiles(series, part, rel, mu_g, mu_w, out)
     # Fig. 4 (a) mu_g = 0.3, series in mu_w; (b) mu_w = 1, series in mu_g. Columns: lambda
-    # against both thicknesses; rows: both readings of the creep window (the tool's
-    # longest run, with its window systematic in the error bars; the top two decades).
-    # Open symbols: points whose creep reaches the bed (not in the lines).
+    # against both thicknesses; rows: the three readings of the creep zone, the paper's
+    # first. Open symbols: configurations whose window the bed bends in that reading
+    # (not in its lines), in every panel and in the legend.
     panels = (("fig4a", "mu_g", 0.3, "mu_w"), ("fig4b", "mu_w", 1.0, "mu_g"))
-    readings = (("lambda", "longest run (tool's rule)"), ("lambda_upper", "top two decades"))
+    readings = [name for name, _ in READINGS if name != "lambda_displacement"]
     for tag, fixed, value, other in panels:
         part = base[np.isclose(base[fixed], value)]
-        fig = Figure(figsize=(11, 9), layout="constrained")
+        fig = Figure(figsize=(11, 13), layout="constrained")
         FigureCanvasAgg(fig)
-        grid = fig.subplots(2, 2)
+        grid = fig.subplots(len(readings), 2)
         groups = part.groupby(other)
         for (key, sub), color in zip(groups, plots._colors(groups.ngroups), strict=False):
-            bed = sub["creep_reaches_bed"].fillna(False).astype(bool)
-            for (lam, _), axes in zip(readings, grid, strict=True):
+            for lam, axes in zip(readings, grid, strict=True):
+                bed = sub[f"{lam}_bed_limited"].astype(bool)
+                err = sub[f"{lam}_err"]
                 for ax, x in zip(axes, ("h", "h_velocity"), strict=True):
-                    err = (np.hypot(sub["lambda_err"], sub["lambda_sys"].fillna(0))
-                           if lam == "lambda" else sub["lambda_upper_err"])  # fmt: skip
-                    for mask, face in ((~bed, color), (bed, "none")):
+                    for mask, face, suffix in ((~bed, color, ""), (bed, "none", ", bed-limited")):
+                        if not mask.any():
+                            continue
                         ax.errorbar(sub[x][mask], sub[lam][mask], yerr=err[mask],
                                     xerr=sub[f"{x}_err"][mask].fillna(0), fmt="o", ms=4,
                                     capsize=2, color=color, mfc=face,
-                                    label=rf"$\mu_{other[-1]} = {key:g}$" if face is color
-                                    else None)  # fmt: skip
+                                    label=rf"$\mu_{other[-1]} = {key:g}${suffix}")  # fmt: skip
                     r = rel[(rel["relation"] == f"{lam}_vs_{x}") & np.isclose(rel[fixed], value)
                             & np.isclose(rel[other], key) & (rel["reading"] == "default")
                             & (rel["weights"] == "statistical")]  # fmt: skip
@@ -422,10 +503,10 @@ def figures(table: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out
                         xs = np.linspace(r["x_min"], r["x_max"], 20)
                         ax.plot(xs, r["slope"] * xs + r["intercept"], "-", lw=1, color=color)
         xlabels = ("h = 2 l_nu (tanh of phi) / d", "h_v (from V_x) / d")
-        for (_, name), axes in zip(readings, grid, strict=True):
+        for lam, axes in zip(readings, grid, strict=True):
             for ax, xl in zip(axes, xlabels, strict=True):
-                ax.set(xlabel=xl, ylabel=r"$\lambda$ / d",
-                       title=rf"$\mu_{fixed[-1]} = {value:g}$; creep window: {name}")  # fmt: skip
+                title = rf"$\mu_{fixed[-1]} = {value:g}$; $\lambda$ {READING_WORDS[lam]}"
+                ax.set(xlabel=xl, ylabel=r"$\lambda$ / d", title=title)
                 if ax.get_legend_handles_labels()[0]:
                     ax.legend(fontsize="small", frameon=False)
         _save(fig, out, f"{tag}_lambda_vs_h")
@@ -437,11 +518,10 @@ def figures(table: pd.DataFrame, rel: pd.DataFrame, stores: dict[str, Path], out
                          label=f"h (tanh), {pair}")  # fmt: skip
         axes[0].plot(sub["theta"], sub["h_velocity"], "s--", color=color,
                      label=f"h_v (velocity), {pair}")  # fmt: skip
-        axes[1].errorbar(sub["theta"], sub["lambda"], yerr=np.hypot(sub["lambda_err"],
-                         sub["lambda_sys"].fillna(0)), fmt="o-", color=color,
-                         label=pair)  # fmt: skip
+        axes[1].errorbar(sub["theta"], sub["lambda_below_h"], yerr=sub["lambda_below_h_err"],
+                         fmt="o-", color=color, label=pair)  # fmt: skip
     axes[0].set(xlabel=r"$\theta$ (degrees)", ylabel="thickness / d")
-    axes[1].set(xlabel=r"$\theta$ (degrees)", ylabel=r"$\lambda$ / d")
+    axes[1].set(xlabel=r"$\theta$ (degrees)", ylabel=r"$\lambda$ below h (the paper's) / d")
     for ax in axes:
         ax.legend(fontsize="x-small", frameon=False)
     _save(fig, out, "thickness_vs_theta")
@@ -456,28 +536,37 @@ def _fmt(value: float, err: float | None = None, digits: int = 3) -> str:
     return f"{value:.{digits}g} +- {err:.2g}"
 
 
-def markdown_tables(table: pd.DataFrame, rel: pd.DataFrame) -> str:
-    """The points and relations as Markdown tables (for validation/REPORT.md)."""
-    lines = ["| store | reading | theta | mu_g | mu_w | gap | grains | status | phi0 | h (tanh) | "
-             "h_v | "
-             "lambda (vx) +- stat (window) | lambda (displacements) | flow rate | T surface | "
-             "lambda drift (3 parts) | core-h |",
-             "|" + " --- |" * 17]  # fmt: skip
+def _reading_cell(r, name: str) -> str:
+    cell = _fmt(r[name], r[f"{name}_err"])
+    if np.isfinite(r[f"{name}_sys"]):
+        cell += f" ({r[f'{name}_sys']:.2g})"
+    return cell + (" bed" if r[f"{name}_bed_limited"] else "")
+
+
+def markdown_tables(
+    table: pd.DataFrame, rel: pd.DataFrame, spread: pd.DataFrame | None = None
+) -> str:
+    """The points, the relations and the replica spreads as Markdown tables (for
+    validation/REPORT.md). lambda: value +- stated error (window systematic); "bed": the
+    bed bends that reading's window."""
+    lines = ["| store | reading | theta | mu_g | mu_w | gap | grains | seed | status | phi0 "
+             "(projected) | h (tanh) | h_v | lambda below h | lambda top two decades | "
+             "lambda longest run | lambda (displacements) | flow rate | lambda drift (3 parts) "
+             "| core-h |",
+             "|" + " --- |" * 19]  # fmt: skip
     for _, r in table.iterrows():
-        lam = _fmt(r["lambda"], r["lambda_err"])
-        if np.isfinite(r["lambda_sys"]):
-            lam += f" ({r['lambda_sys']:.2g})"
         lines.append(
             f"| {r['store']} | {r['reading']} | {r['theta']:g} | {r['mu_g']:g} | {r['mu_w']:g} | "
-            f"{r['gap']:.3g} | "
-            f"{r['count']} | {r['status']} | {_fmt(r['phi0'], r['phi0_err'])} | "
-            f"{_fmt(r['h'], r['h_err'])} | {_fmt(r['h_velocity'])} | {lam} | "
+            f"{r['gap']:.3g} | {r['count']} | {r['seed']} | {r['status']} | "
+            f"{_fmt(r['phi0'], r['phi0_err'])} | {_fmt(r['h'], r['h_err'])} | "
+            f"{_fmt(r['h_velocity'])} | {_reading_cell(r, 'lambda_below_h')} | "
+            f"{_reading_cell(r, 'lambda_top')} | {_reading_cell(r, 'lambda')} | "
             f"{_fmt(r['lambda_displacement'], r['lambda_displacement_err'])} | "
-            f"{_fmt(r['flow_rate'], r['flow_rate_err'])} | {_fmt(r['surface_temperature'])} | "
+            f"{_fmt(r['flow_rate'], r['flow_rate_err'])} | "
             f"{r['lambda_drift'] or '-'} | {_fmt(r['core_h'], digits=2)} |"
         )
     lines += ["", "| relation | mu_g | mu_w | reading | weights | points | slope | intercept | "
-              "chi2/dof | x range |", "|" + " --- |" * 10]  # fmt: skip
+              "chi2/dof (stated) | scatter | x range |", "|" + " --- |" * 11]  # fmt: skip
     for _, r in rel.iterrows():
         if np.isfinite(r.get("slope", np.nan)):
             lines.append(
@@ -485,13 +574,24 @@ def markdown_tables(table: pd.DataFrame, rel: pd.DataFrame) -> str:
                 f"{r['weights']} | "
                 f"{r['n_points']} | {_fmt(r['slope'], r['slope_err'])} | "
                 f"{_fmt(r['intercept'], r['intercept_err'])} | {_fmt(r['chi2_reduced'])} | "
-                f"{r['x_min']:.3g}-{r['x_max']:.3g} |"
+                f"{_fmt(r['scatter'])} | {r['x_min']:.3g}-{r['x_max']:.3g} |"
             )
         else:
             lines.append(
                 f"| {r['relation']} | {r['mu_g']:g} | {r['mu_w']:g} | {r['reading']} | "
                 f"{r['weights']} | "
-                f"{r['n_points']} | - | - | - | {r.get('reason', '')} |"
+                f"{r['n_points']} | - | - | - | - | {r.get('reason', '')} |"
+            )
+    if spread is not None and len(spread):
+        lines += ["", "| mu_g | mu_w | theta | quantity | seeds | replica mean | replica SD | "
+                  "mean stated error | SD / stated | SD / fit error | SD / jackknife error |",
+                  "|" + " --- |" * 11]  # fmt: skip
+        for _, r in spread.iterrows():
+            lines.append(
+                f"| {r['mu_g']:g} | {r['mu_w']:g} | {r['theta']:g} | {r['quantity']} | "
+                f"{r['n_seeds']} | {_fmt(r['mean'], digits=4)} | {_fmt(r['sd'])} | "
+                f"{_fmt(r['stated_err'])} | {_fmt(r['sd_over_err'])} | "
+                f"{_fmt(r['sd_over_fit_err'])} | {_fmt(r['sd_over_jackknife_err'])} |"
             )
     return "\n".join(lines) + "\n"
 
@@ -506,20 +606,25 @@ def main(argv: list[str] | None = None) -> int:
         print("no sweep stores found", file=sys.stderr)
         return 2
     table = collect(stores)
-    rel = relations(table)
+    combined = combine(table)
+    rel = relations(combined)
+    spread = replica_spread(table)
     args.out.mkdir(parents=True, exist_ok=True)
     table.to_csv(args.out / "points.csv", index=False, float_format="%.6g")
+    combined.to_csv(args.out / "configurations.csv", index=False, float_format="%.6g")
     rel.to_csv(args.out / "relations.csv", index=False, float_format="%.6g")
-    notes = figures(table, rel, {s.name: s for s in stores}, args.out)
-    (args.out / "points.md").write_text(markdown_tables(table, rel))
+    spread.to_csv(args.out / "replicas.csv", index=False, float_format="%.6g")
+    notes = figures(combined, rel, {s.name: s for s in stores}, args.out)
+    (args.out / "points.md").write_text(markdown_tables(table, rel, spread))
     (args.out / "figures" / "notes.txt").write_text("\n".join(notes) + "\n")
-    cols = ["store", "theta", "mu_g", "mu_w", "gap", "count", "status", "phi0", "h", "h_err",
-            "h_velocity", "lambda", "lambda_err", "lambda_sys", "lambda_displacement",
-            "lambda_displacement_err", "dilation_width", "flow_rate", "surface_temperature",
-            "core_h"]  # fmt: skip
-    with pd.option_context("display.width", 200, "display.max_columns", 30):
+    cols = ["store", "theta", "mu_g", "mu_w", "gap", "count", "seed", "status", "phi0", "h",
+            "h_err", "h_velocity", "lambda_below_h", "lambda_below_h_err", "lambda_top",
+            "lambda_top_err", "lambda", "lambda_err", "core_h"]  # fmt: skip
+    with pd.option_context("display.width", 250, "display.max_columns", 30):
         print(table[[c for c in cols if c in table]].to_string(index=False, float_format="%.3g"))
-        print(rel.to_string(index=False, float_format="%.3g"))
+        print(rel[rel["weights"] == "statistical"].to_string(index=False, float_format="%.3g"))
+        if len(spread):
+            print(spread.to_string(index=False, float_format="%.3g"))
     return 0
 
 
