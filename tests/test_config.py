@@ -8,8 +8,14 @@ import pytest
 
 from lammps_heap import cli
 from lammps_heap.config import (
+    FOLLOWS,
     GAP_OVER_D_MAX,
+    LATTICE_OVER_D_MAX,
     SETTLED_DISC_FRACTION,
+    Geometry,
+    Grains,
+    Material,
+    Protocol,
     SimulationConfig,
     config_from_dict,
     load_config,
@@ -34,6 +40,64 @@ def test_defaults_are_the_papers_values():
 def test_gap_default_follows_d_max():
     c = load_config(None, ["grains.d_max=1.1", "grains.d_min=0.9"])
     assert c.geometry.gap == pytest.approx(GAP_OVER_D_MAX * 1.1)
+
+
+# The same configuration three ways: TOML text, --set overrides, dataclasses in Python.
+SMALL_GRAINS_TOML = """
+[material]
+mu_g = 0.5
+[grains]
+count = 300
+d_min = 0.7
+d_max = 1.0
+[geometry]
+length = 12.0
+[protocol]
+theta = 30.0
+"""
+SMALL_GRAINS_SET = [
+    "material.mu_g=0.5", "grains.count=300", "grains.d_min=0.7", "grains.d_max=1.0",
+    "geometry.length=12.0", "protocol.theta=30",
+]  # fmt: skip
+
+
+def test_a_configuration_built_in_python_equals_the_same_one_from_toml(tmp_path):
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL_GRAINS_TOML)
+    built = SimulationConfig(
+        material=Material(mu_g=0.5),
+        grains=Grains(count=300, d_min=0.7, d_max=1.0),
+        geometry=Geometry(length=12.0),
+        protocol=Protocol(theta=30.0),
+    )
+    assert built == load_config(path) == load_config(None, SMALL_GRAINS_SET)
+    assert built.to_dict() == load_config(path).to_dict()
+    # the derived defaults, by the rules of docs/configuration.md
+    assert built.material.mu_floor == 0.5
+    assert built.geometry.gap == GAP_OVER_D_MAX * 1.0
+    assert built.protocol.lattice_spacing == LATTICE_OVER_D_MAX * 1.0
+    assert SimulationConfig() == load_config(None)
+
+
+def test_a_given_value_wins_over_its_derived_default_in_python_and_toml(tmp_path):
+    path = tmp_path / "given.toml"
+    path.write_text(
+        SMALL_GRAINS_TOML.replace("mu_g = 0.5", "mu_g = 0.5\nmu_floor = 0.2")
+        .replace("length = 12.0", "length = 12.0\ngap = 2.0")
+        .replace("theta = 30.0", "theta = 30.0\nlattice_spacing = 1.5")
+    )
+    built = SimulationConfig(
+        material=Material(mu_g=0.5, mu_floor=0.2),
+        grains=Grains(count=300, d_min=0.7, d_max=1.0),
+        geometry=Geometry(length=12.0, gap=2.0),
+        protocol=Protocol(theta=30.0, lattice_spacing=1.5),
+    )
+    assert built == load_config(path)
+    assert (built.material.mu_floor, built.geometry.gap, built.protocol.lattice_spacing) == (
+        0.2, 2.0, 1.5,
+    )  # fmt: skip
+    # FOLLOWS asks for the derived value again, e.g. after dataclasses.replace
+    assert Material(mu_g=0.7, mu_floor=FOLLOWS).mu_floor == 0.7
 
 
 def test_paper_defaults_pass_with_a_warning_naming_the_pair_and_count():

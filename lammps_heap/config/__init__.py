@@ -19,6 +19,7 @@ from lammps_heap.config.overrides import (
 )
 from lammps_heap.config.settings import (
     ALTERNATIVE_KEYS,
+    FOLLOWS,
     GAP_OVER_D_MAX,
     LATTICE_OVER_D_MAX,
     MAX_GRAINS,
@@ -43,6 +44,7 @@ from lammps_heap.config.settings import (
 
 __all__ = [
     "ALTERNATIVE_KEYS",
+    "FOLLOWS",
     "GAP_OVER_D_MAX",
     "LATTICE_OVER_D_MAX",
     "MAX_GRAINS",

@@ -4,10 +4,12 @@ Units: lengths in d (the mean grain diameter), masses in m, times in sqrt(d/g), 
 degrees, stiffness in mg/d. Defaults are the values of Camenen & Richard (Sec. 2) where
 the paper gives one; every other default is documented in docs/configuration.md.
 
-Loading goes: TOML -> dict -> ``--set`` overrides -> unknown-key check -> derived
-defaults (sidewall gap, lattice spacing, grain count from a pile height) -> typed
-dataclasses, each validated when built. Any broken rule raises :class:`ConfigError`
-naming the key, the value and the rule.
+Loading goes: TOML -> dict -> ``--set`` overrides -> unknown-key check -> grain count
+from a pile height -> typed dataclasses, each validated when built. The defaults that
+follow other settings (floor friction, sidewall gap, lattice spacing: DERIVED_DEFAULTS)
+are filled in by the dataclasses themselves, so a configuration built in Python is the
+same as the one read from TOML. Any broken rule raises :class:`ConfigError` naming the
+key, the value and the rule.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import math
 import tomllib
 import types
 import typing
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +51,15 @@ MAX_RUN_STEPS = 2**31 - 1
 # default spacing with room to spare.
 MAX_BOX_VOLUME = 1e8
 MAX_PROFILE_BINS = 100_000
+# A derived default (DERIVED_DEFAULTS): a field left at FOLLOWS takes its value from the
+# settings it follows when the dataclass holding them is built (Material for mu_floor,
+# SimulationConfig for the gap and the lattice spacing). TOML cannot give NaN.
+FOLLOWS = math.nan
+
+
+def _follows(value: float) -> bool:
+    """Is this field left to its derived default (FOLLOWS)?"""
+    return isinstance(value, float) and math.isnan(value)
 
 
 def _require(ok: bool, key: str, value: object, rule: str) -> None:
@@ -87,7 +98,8 @@ class Material:
     mass_model: ``equal_mass`` (every grain has mass m, the paper's "with mass m") or
         ``constant_density`` (rho_s = 6m/(pi d^3): a grain of diameter D has mass D^3 m).
     mu_floor: friction of the flat floor that the bed is glued on and that stays under
-        it (paper: "the wall and the glued grains form the bumpy bottom"); default mu_g.
+        it (paper: "the wall and the glued grains form the bumpy bottom"); default mu_g
+        (left out, or FOLLOWS in Python: follows mu_g).
         It touches a mobile grain only where the bed leaves a hole wider than that grain.
     kernel: the LAMMPS implementation of the law (docs, "Kernels"): ``auto`` (the
         fastest exact one: ``hooke_history`` for equal_mass, ``granular`` for
@@ -102,10 +114,12 @@ class Material:
     mu_g: float = 0.3
     mu_w: float = 0.6
     mass_model: str = "equal_mass"
-    mu_floor: float = 0.3
+    mu_floor: float = FOLLOWS
     kernel: str = "auto"
 
     def __post_init__(self) -> None:
+        if _follows(self.mu_floor):
+            object.__setattr__(self, "mu_floor", self.mu_g)
         _require(self.k_n > 0, "material.k_n", self.k_n, "must be > 0")
         _require(self.kt_over_kn > 0, "material.kt_over_kn", self.kt_over_kn, "must be > 0")
         _require(
@@ -214,15 +228,16 @@ class Geometry:
 
     length: periodic length along the flow x, in d (paper: 25d).
     gap: distance between the sidewalls (z), in d; must exceed d_max. The paper's "width
-        1.1d" cannot hold its 1.2d grains; the default is 1.1 d_max (1.32d).
+        1.1d" cannot hold its 1.2d grains; the default is 1.1 d_max (1.32d; left out, or
+        FOLLOWS in Python: set from d_max when the configuration is built).
     """
 
     length: float = 25.0
-    gap: float = GAP_OVER_D_MAX * 1.2
+    gap: float = FOLLOWS
 
     def __post_init__(self) -> None:
         _require(self.length > 0, "geometry.length", self.length, "must be > 0")
-        _require(self.gap > 0, "geometry.gap", self.gap, "must be > 0")
+        _require(_follows(self.gap) or self.gap > 0, "geometry.gap", self.gap, "must be > 0")
 
 
 @dataclass(frozen=True)
@@ -237,7 +252,8 @@ class Protocol:
         must be > 0: grains without out-of-plane velocity stay in the mid-plane and never
         load the sidewalls.
     lattice_spacing: minimum spacing of the initial square array, in d (> d_max; default
-        1.05 d_max); the actual spacing fits a whole number of columns in the length.
+        1.05 d_max, set from d_max when the configuration is built); the actual spacing
+        fits a whole number of columns in the length.
     settle_steps: steps under vertical gravity on a flat floor before gluing the bed.
     bed_tolerance: a grain whose lowest point is within this distance of the floor after
         settling joins the bed, in d; must be below d_min (more glues grains lying on
@@ -259,7 +275,7 @@ class Protocol:
     theta: float = 34.0
     seed: int = 20260
     initial_speed: float = 1.0
-    lattice_spacing: float = LATTICE_OVER_D_MAX * 1.2
+    lattice_spacing: float = FOLLOWS
     settle_steps: int = 400_000
     bed_tolerance: float = 0.01
     transient_steps: int = 1_500_000
@@ -491,6 +507,7 @@ class SimulationConfig:
     steady: Steady = field(default_factory=Steady)
 
     def __post_init__(self) -> None:
+        self._fill_derived_defaults()
         g, geo, pr, st = self.grains, self.geometry, self.protocol, self.steady
         if st.target_rel_error:
             _require(
@@ -583,6 +600,16 @@ class SimulationConfig:
             "miss contacts",
         )
 
+    def _fill_derived_defaults(self) -> None:
+        """The gap and the lattice spacing left to follow d_max (DERIVED_DEFAULTS)."""
+        d_max = self.grains.d_max
+        if _follows(self.geometry.gap):
+            geometry = replace(self.geometry, gap=GAP_OVER_D_MAX * d_max)
+            object.__setattr__(self, "geometry", geometry)
+        if _follows(self.protocol.lattice_spacing):
+            protocol = replace(self.protocol, lattice_spacing=LATTICE_OVER_D_MAX * d_max)
+            object.__setattr__(self, "protocol", protocol)
+
     @property
     def initial_array(self) -> InitialArray:
         """The square array the grains start on (the deck's build stage)."""
@@ -634,7 +661,7 @@ SECTIONS: dict[str, type] = {
 }
 # Keys accepted in a file but resolved away before the dataclasses are built.
 ALTERNATIVE_KEYS = {("grains", "pile_height")}
-# Defaults that follow other settings (config_from_dict computes them), in words.
+# Defaults that follow other settings (FOLLOWS: the dataclasses fill them in), in words.
 DERIVED_DEFAULTS = {
     ("geometry", "gap"): f"{GAP_OVER_D_MAX:g} d_max",
     ("material", "mu_floor"): "mu_g",
@@ -742,15 +769,10 @@ def config_from_dict(data: dict[str, Any], overrides: Overrides = ()) -> Simulat
             if key in hints
         }
 
-    grains = Grains(**typed["grains"])
-    _resolve_pile_height(merged, typed, grains)
-    grains = Grains(**typed["grains"])
-    typed["geometry"].setdefault("gap", GAP_OVER_D_MAX * grains.d_max)
-    typed["material"].setdefault("mu_floor", typed["material"].get("mu_g", Material.mu_g))
-    typed["protocol"].setdefault("lattice_spacing", LATTICE_OVER_D_MAX * grains.d_max)
+    _resolve_pile_height(merged, typed, Grains(**typed["grains"]))
     return SimulationConfig(
         material=Material(**typed["material"]),
-        grains=grains,
+        grains=Grains(**typed["grains"]),
         geometry=Geometry(**typed["geometry"]),
         protocol=Protocol(**typed["protocol"]),
         output=Output(**typed["output"]),
