@@ -29,9 +29,46 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"lammps-heap: error: {where}{message} (see {self.prog} --help)\n")
 
 
+def path_arg(text: str) -> str:
+    """A path argument the file system can name: every component at most NAME_MAX bytes
+    and the whole at most PATH_MAX (asked of the nearest existing folder; 255 and 4096
+    where it cannot say). argparse turns the refusal into its one-line error."""
+    path = Path(text)
+    folder = next((p for p in (path, *path.parents) if _is_dir(p)), Path("."))
+    name_max = _pathconf(folder, "PC_NAME_MAX", 255)
+    path_max = _pathconf(folder, "PC_PATH_MAX", 4096)
+    for part in path.parts:
+        size = len(os.fsencode(part))
+        if size > name_max:
+            raise argparse.ArgumentTypeError(
+                f"the name {part[:24]}... is {size} bytes long; a file or folder name may "
+                f"have at most {name_max} bytes here"
+            )
+    size = len(os.fsencode(os.path.abspath(text)))
+    if size > path_max:
+        raise argparse.ArgumentTypeError(
+            f"the path is {size} bytes long; at most {path_max} bytes here"
+        )
+    return text
+
+
+def _is_dir(path: Path) -> bool:
+    try:
+        return path.is_dir()
+    except OSError:  # ENAMETOOLONG and the like: not a folder we can ask
+        return False
+
+
+def _pathconf(folder: Path, name: str, default: int) -> int:
+    try:
+        return os.pathconf(folder, name)
+    except (OSError, ValueError):
+        return default
+
+
 def _add_config_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "config", nargs="?", help="TOML configuration (default: the paper's values)"
+        "config", nargs="?", type=path_arg, help="TOML configuration (default: the paper's values)"
     )
     _add_set_arg(parser, "override one setting (repeatable), e.g. --set protocol.theta=40")
 
@@ -242,7 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     deck = sub.add_parser("deck", help="render a standalone LAMMPS deck (lmp -in DECK)")
     _add_config_args(deck)
-    deck.add_argument("-o", "--output", help="write the deck here (default: stdout)")
+    deck.add_argument("-o", "--output", type=path_arg, help="write the deck here (default: stdout)")
     deck.add_argument(
         "--explain", action="store_true", help="print the resolved settings and the contact law"
     )
@@ -256,10 +293,11 @@ def build_parser() -> argparse.ArgumentParser:
         "steady, 130 interrupted (resumable with --resume).",
     )
     _add_config_args(run)
-    run.add_argument("--out", metavar="DIR", help="run directory")
+    run.add_argument("--out", metavar="DIR", type=path_arg, help="run directory")
     run.add_argument(
-        "--resume", metavar="DIR", help="continue the run in DIR from its newest checkpoint"
-    )
+        "--resume", metavar="DIR", type=path_arg,
+        help="continue the run in DIR from its newest checkpoint",
+    )  # fmt: skip
     run.add_argument("--force", action="store_true", help="overwrite a finished run in DIR")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument(
@@ -277,7 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="PATH is a run directory (writes analysis.json and profiles.csv there) "
         "or a CSV table with columns y, phi, vx and optionally vx_err, phi_err (y in d).",
     )
-    analyze.add_argument("path", metavar="PATH")
+    analyze.add_argument("path", metavar="PATH", type=path_arg)
     analyze.add_argument("--json", action="store_true", help="print one JSON object")
     analyze.add_argument(
         "--creep-window",
@@ -317,11 +355,13 @@ def build_parser() -> argparse.ArgumentParser:
         "input, 130 interrupted (run it again to resume).",
     )
     sweep.add_argument(
-        "sweep", metavar="SWEEP.toml", help="sweep file ([base], [axes], [[points]])"
-    )
+        "sweep", metavar="SWEEP.toml", type=path_arg,
+        help="sweep file ([base], [axes], [[points]])",
+    )  # fmt: skip
     sweep.add_argument(
-        "--out", metavar="SWEEP_DIR", help="sweep directory (default: runs/<file stem>)"
-    )
+        "--out", metavar="SWEEP_DIR", type=path_arg,
+        help="sweep directory (default: runs/<file stem>)",
+    )  # fmt: skip
     sweep.add_argument(
         "--workers", type=int, default=None,
         help="local worker processes, one single-rank LAMMPS each (default: every core)",
@@ -350,7 +390,7 @@ def build_parser() -> argparse.ArgumentParser:
         "monitored time series and a snapshot of the pile are drawn into DIR: "
         "profiles, time_series and snapshot, PNG and PDF).",
     )
-    plot.add_argument("sweep_dir", metavar="DIR")
+    plot.add_argument("sweep_dir", metavar="DIR", type=path_arg)
     plot.set_defaults(func=cmd_plot)
 
     crosscheck = sub.add_parser(

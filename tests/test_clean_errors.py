@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -23,6 +24,8 @@ from .conftest import TINY, TINY_SWEEP
 
 MAX_GRAINS = 10_000_000  # the documented limit (README, "[grains]")
 SWEEP_TEXT = TINY_SWEEP
+LONG_NAME = "x" * 300  # a file name longer than any file system here allows (255 bytes)
+BOM = b"\xef\xbb\xbf"  # the UTF-8 byte-order mark some editors write first
 
 
 # ------------------------------------------------------------------------- item 5
@@ -165,6 +168,8 @@ def bad_inputs() -> list[tuple[str, list[str]]]:
         ("deck-broken-toml", ["deck", "{broken.toml}"]),
         ("deck-o-directory", ["deck", "-o", "{a_dir}"]),
         ("deck-o-missing-folder", ["deck", "-o", "{root}/no/such/folder/deck.lmp"]),
+        ("deck-o-name-too-long", ["deck", "-o", "{root}/" + LONG_NAME]),
+        ("deck-config-name-too-long", ["deck", "{root}/" + LONG_NAME + ".toml"]),
         ("deck-bin-width-tiny", ["deck", *s, "output.bin_width=1e-308"]),
         ("deck-pile-height-huge", ["deck", *s, "grains.pile_height=1e308"]),
         ("deck-initial-speed-huge", ["deck", *s, "protocol.initial_speed=1e308"]),
@@ -180,6 +185,10 @@ def bad_inputs() -> list[tuple[str, list[str]]]:
         # run
         ("run-no-out", ["run", "{sweep.toml}"]),
         ("run-out-is-a-file", ["run", str(TINY), "--out", "{a_file}"]),
+        ("run-out-name-too-long", ["run", str(TINY), "--out", "{root}/" + LONG_NAME]),
+        ("run-out-folder-name-too-long", ["run", str(TINY), "--out",
+                                          "{root}/" + LONG_NAME + "/run"]),
+        ("resume-name-too-long", ["run", "--resume", "{root}/" + LONG_NAME]),
         ("run-binary-config", ["run", "{binary.toml}", "--out", "{root}/r1"]),
         ("run-directory-config", ["run", "{a_dir}", "--out", "{root}/r2"]),
         ("run-bad-set", ["run", str(TINY), "--out", "{root}/r3", *s, "protocol.bed_tolerance=5"]),
@@ -209,6 +218,7 @@ def bad_inputs() -> list[tuple[str, list[str]]]:
         ("analyze-creep-window-nan", ["analyze", "{good.csv}", "--creep-window", "nan", "2"]),
         ("analyze-creep-window-word", ["analyze", "{good.csv}", "--creep-window", "a", "2"]),
         ("analyze-empty-run-dir", ["analyze", "{a_dir}"]),
+        ("analyze-name-too-long", ["analyze", "{root}/" + LONG_NAME]),
         # sweep
         ("sweep-directory", ["sweep", "{a_dir}", "--out", "{root}/s1"]),
         ("sweep-binary", ["sweep", "{binary.toml}", "--out", "{root}/s2"]),
@@ -225,6 +235,7 @@ def bad_inputs() -> list[tuple[str, list[str]]]:
         ("sweep-workers-0", ["sweep", "{sweep.toml}", "--out", "{root}/s9", "--workers", "0"]),
         ("sweep-bad-set", ["sweep", "{sweep.toml}", "--out", "{root}/s10",
                            *s, "grains.count=-1"]),
+        ("sweep-out-name-too-long", ["sweep", "{sweep.toml}", "--out", "{root}/" + LONG_NAME]),
         # crosscheck
         ("crosscheck-binary", ["crosscheck", "{binary.toml}"]),
         ("crosscheck-directory", ["crosscheck", "{a_dir}"]),
@@ -236,6 +247,7 @@ def bad_inputs() -> list[tuple[str, list[str]]]:
         ("plot-garbage-results", ["plot", "{plot_garbage}"]),
         ("plot-header-only-results", ["plot", "{plot_header}"]),
         ("plot-no-index", ["plot", "{plot_no_index}"]),
+        ("plot-name-too-long", ["plot", "{root}/" + LONG_NAME]),
         ("no-such-command", ["frobnicate"]),
     ]  # fmt: skip
 
@@ -308,6 +320,26 @@ def test_messages_name_the_rule(bad, capsys, nothing_runs):
     line = _expect_clean_error(["analyze", str(bad["zero_err.csv"])], capsys)
     assert "vx_err" in line and "> 0" in line
     assert not (bad["root"] / "s20").exists()
+
+
+def test_an_over_long_file_name_names_the_argument_and_the_limit(bad, capsys, nothing_runs):
+    out = str(bad["root"] / LONG_NAME)
+    line = _expect_clean_error(["run", str(TINY), "--out", out], capsys)
+    assert "argument --out" in line and "300 bytes" in line and "at most 255 bytes" in line
+    line = _expect_clean_error(["deck", "-o", str(bad["root"]) + "/a" * 3000], capsys)
+    assert "argument -o/--output" in line and "at most 4096 bytes" in line
+
+
+def test_a_toml_file_with_a_byte_order_mark_is_read(tmp_path):
+    """Some editors start a UTF-8 file with a byte-order mark: configs and sweeps still load."""
+    config, sweep = tmp_path / "bom.toml", tmp_path / "bom-sweep.toml"
+    config.write_bytes(BOM + TINY.read_bytes())
+    sweep.write_bytes(BOM + SWEEP_TEXT.encode())
+    assert load_config(config) == load_config(TINY)
+    assert [p.key for p in sw.load_sweep(sweep).points] == [
+        p.key for p in sw.sweep_from_dict(tomllib.loads(SWEEP_TEXT)).points
+    ]
+    assert cli.main(["deck", str(config), "-o", str(tmp_path / "deck.lmp")]) == 0
 
 
 def test_sweep_set_on_an_axis_or_a_point_key_is_refused():

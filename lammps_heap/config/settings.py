@@ -815,10 +815,11 @@ def load_config(path: str | Path | None = None, overrides: Overrides = ()) -> Si
 
 
 def read_toml(path: str | Path, what: str) -> dict[str, Any]:
-    """A TOML file as a dict; a missing or malformed file is a ConfigError named ``what``."""
+    """A TOML file as a dict; a missing or malformed file is a ConfigError named ``what``.
+    The file is UTF-8; a leading byte-order mark (some editors write one) is dropped."""
     path = Path(path)
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except FileNotFoundError:
         raise ConfigError(what, str(path), "no such file") from None
     except IsADirectoryError:
