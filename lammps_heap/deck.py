@@ -56,8 +56,13 @@ class Layout:
 
     spacing: float  # actual array spacing: the periodic length is a whole number of columns
     columns: int
+    layers: int  # across the gap (config.InitialArray)
     full_rows: int
     partial_row: int
+    partial_columns: int  # x positions of the top row holding every layer
+    partial_stack: int  # grains in the lowest layers of the next x position
+    partial_stack_right: float
+    partial_stack_top: float
     lattice_density: float  # lattice sc in lj units takes a reduced density 1/a^3
     full_rows_top: float
     partial_row_right: float
@@ -89,6 +94,7 @@ def layout(config: SimulationConfig) -> Layout:
     array = config.initial_array
     columns, spacing = array.columns, array.spacing
     full_rows, partial = array.full_rows, array.partial_row
+    stacks, stack = array.partial_stacks
     lattice_top = array.height
     settled = g.count * g.mean_disc_area / (SETTLED_DISC_FRACTION * geo.length)
     profile_top = out.bin_width * math.ceil((lattice_top + 2.0) / out.bin_width)
@@ -99,11 +105,17 @@ def layout(config: SimulationConfig) -> Layout:
     return Layout(
         spacing=spacing,
         columns=columns,
+        layers=array.layers,
         full_rows=full_rows,
         partial_row=partial,
+        partial_columns=stacks,
+        partial_stack=stack,
+        partial_stack_right=(stacks + 1) * spacing,
+        # between the last layer of the stack and the next (-layers/2 + stack spacings)
+        partial_stack_top=(stack - array.layers / 2) * spacing,
         lattice_density=1.0 / spacing**3,
         full_rows_top=full_rows * spacing,
-        partial_row_right=partial * spacing,
+        partial_row_right=stacks * spacing,
         lattice_top=lattice_top,
         box_top=lattice_top + spacing,
         z_lo=-geo.gap / 2,
@@ -242,8 +254,8 @@ def explain(config: SimulationConfig) -> str:
     lines.append("")
     lines.append("# Layout")
     lines.append(
-        f"{config.grains.count} grains on a {lay.columns}-column square array of spacing "
-        f"{lay.spacing:.4g} d, {lay.lattice_top:.4g} d tall; expected settled pile "
+        f"{config.grains.count} grains on a {lay.columns}-column, {lay.layers}-layer array of "
+        f"spacing {lay.spacing:.4g} d, {lay.lattice_top:.4g} d tall; expected settled pile "
         f"{lay.settled_height:.4g} d; profiles over 0 <= y <= {lay.profile_top:g} d in "
         f"{lay.n_bins} bins"
     )

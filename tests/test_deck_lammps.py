@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from lammps_heap.config import load_config
-from lammps_heap.deck import write_deck
+from lammps_heap.deck import render_deck, split_stages, write_deck
 from lammps_heap.outputs import read_ave_time, read_dump
+from lammps_heap.session import Lammps
 
 from .conftest import TINY, run_lmp
 
@@ -107,3 +108,52 @@ def test_profile_file_has_one_block_per_block_steps(tiny_run):
     steps = [int(b.split()[0]) for b in blocks]
     end = pr.settle_steps + pr.transient_steps + pr.average_steps
     assert steps == list(range(pr.settle_steps + pr.block_steps, end + 1, pr.block_steps))
+
+
+# (config, overrides, layers across the gap): the paper's gap holds one layer; a gap of
+# several d as many as fit with every grain of diameter d_max clear of the sidewalls.
+# Before, a 3 d gap laid 3 layers, the outer ones at z = +-1.316 d (grains of 0.6 d reached
+# 0.42 d into the walls), and 8010 grains for a count of 2670 (2670 for 890).
+WIDE_GAPS = [
+    ("paper-gap", None, ["grains.count=2670"], 1),
+    ("gap-3-reference-count", None, ["geometry.gap=3.0", "grains.count=2670"], 2),
+    ("gap-3-tiny", TINY, ["geometry.gap=3.0"], 2),
+    # 80 = 3 rows of 7 x 3 + 5 x positions of 3 + 2 grains: every part of the top row
+    ("gap-4.2-tiny", TINY, ["geometry.gap=4.2"], 3),
+    ("gap-6-tiny", TINY, ["geometry.gap=6.0", "grains.count=83"], 4),
+]
+
+
+@pytest.mark.parametrize(
+    ("config_path", "overrides", "layers"),
+    [w[1:] for w in WIDE_GAPS],
+    ids=[w[0] for w in WIDE_GAPS],
+)
+def test_grains_count_is_honoured_and_clear_of_the_sidewalls_whatever_the_gap(
+    config_path, overrides, layers
+):
+    config = load_config(config_path, overrides)
+    assert config.initial_array.layers == layers
+    build = split_stages(render_deck(config))["build"]
+    lmp = Lammps()
+    try:
+        lmp.commands(build)
+        x, radius, natoms = lmp.gather("x", 3), lmp.gather("radius"), lmp.natoms()
+    finally:
+        lmp.close()
+    assert natoms == config.grains.count
+    half_gap, d_max = config.geometry.gap / 2, config.grains.d_max
+    # every grain clear of both sidewalls at the start, even one of the largest diameter
+    assert (np.abs(x[:, 2]) + radius <= half_gap).all()
+    assert (np.abs(x[:, 2]) + d_max / 2 <= half_gap + 1e-12).all()
+    assert len(np.unique(np.round(x[:, 2], 9))) == layers
+    assert radius.max() <= d_max / 2
+
+
+def test_a_tiny_pile_in_a_wide_gap_runs_to_the_end_with_every_grain(tmp_path):
+    config = load_config(TINY, ["geometry.gap=4.2"])
+    result = run_lmp(write_deck(config, tmp_path / "deck.lmp"), tmp_path)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr
+    ((_, final),) = read_dump(tmp_path / "final.dump")
+    assert len(final) == config.grains.count
+    assert (final["z"].abs() + final["radius"] <= config.geometry.gap / 2 + 1e-3).all()

@@ -465,20 +465,35 @@ class Steady:
 
 @dataclass(frozen=True)
 class InitialArray:
-    """The initial square array in the mid-plane: ``columns`` per row at ``spacing`` (the
-    periodic length holds a whole number of them), ``full_rows`` and a last row of
-    ``partial_row`` grains. Lengths in d."""
+    """The initial square array: ``columns`` per row along x at ``spacing`` (the periodic
+    length holds a whole number of them) and ``layers`` across the gap at the same
+    spacing, centred on the mid-plane z = 0: as many as the gap holds with every grain of
+    diameter up to d_max clear of both sidewalls, (layers - 1) spacing + d_max <= gap (one
+    for the paper's gap). ``full_rows`` rows of columns x layers grains, then a last row
+    of ``partial_row`` grains filled x position by x position (all the layers at one x,
+    then the next). Lengths in d."""
 
     columns: int
     spacing: float
     full_rows: int
     partial_row: int
+    layers: int = 1
 
     @classmethod
-    def of(cls, count: int, length: float, min_spacing: float) -> InitialArray:
+    def of(
+        cls, count: int, length: float, min_spacing: float, gap: float, d_max: float
+    ) -> InitialArray:
         columns = max(1, math.floor(length / min_spacing))
-        full_rows, partial = divmod(count, columns)
-        return cls(columns, length / columns, full_rows, partial)
+        spacing = length / columns
+        layers = 1 + max(0, math.floor((gap - d_max) / spacing))
+        full_rows, partial = divmod(count, columns * layers)
+        return cls(columns, spacing, full_rows, partial, layers)
+
+    @property
+    def partial_stacks(self) -> tuple[int, int]:
+        """The last row as (x positions holding every layer, grains in the lowest layers
+        of the next x position)."""
+        return divmod(self.partial_row, self.layers)
 
     @property
     def rows(self) -> int:
@@ -569,9 +584,10 @@ class SimulationConfig:
             "grains.count",
             g.count,
             f"the initial box (L x H x gap = {geo.length:.4g} x {array.box_height:.4g} x "
-            f"{geo.gap:.4g} d, H for {array.rows} rows of {array.columns} grains at spacing "
-            f"{array.spacing:.4g} d) is {volume:.3g} d^3, more than the {MAX_BOX_VOLUME:g} d^3 "
-            "LAMMPS is given here (it bins the box for its neighbour lists)",
+            f"{geo.gap:.4g} d, H for {array.rows} rows of {array.columns * array.layers} grains "
+            f"at spacing {array.spacing:.4g} d) is {volume:.3g} d^3, more than the "
+            f"{MAX_BOX_VOLUME:g} d^3 LAMMPS is given here (it bins the box for its neighbour "
+            "lists)",
         )
         bins = (array.height + 2.0) / self.output.bin_width
         _require(
@@ -613,9 +629,8 @@ class SimulationConfig:
     @property
     def initial_array(self) -> InitialArray:
         """The square array the grains start on (the deck's build stage)."""
-        return InitialArray.of(
-            self.grains.count, self.geometry.length, self.protocol.lattice_spacing
-        )
+        g, geo = self.grains, self.geometry
+        return InitialArray.of(g.count, geo.length, self.protocol.lattice_spacing, geo.gap, g.d_max)
 
     @property
     def min_grains(self) -> int:
