@@ -45,12 +45,14 @@ def test_the_floor_hole_rule_is_the_touching_spheres_distance():
 def test_no_grain_falls_through_a_bed_with_holes(tmp_path, seed):
     # 120 grains in a 10 d cell with short settling: before the floor stayed under the
     # bed, seed 12 lost atoms through a 1.36 d gap ("ERROR: Lost atoms"). The floor now
-    # catches any grain that finds a hole, and the bed's coverage is reported.
+    # catches any grain that finds a hole, and the bed's coverage is reported. The pile is
+    # still moving when the bed is glued (that makes the holes): the settle check is off.
     out = tmp_path / "run"
     result = subprocess.run(
         [sys.executable, "-m", "lammps_heap", "run", str(TINY), "--out", str(out), "--quiet",
          "--set", "grains.count=120", "--set", f"protocol.seed={seed}",
-         "--set", "protocol.settle_steps=40000", "--set", "steady.mode=fixed"],
+         "--set", "protocol.settle_steps=40000", "--set", "steady.mode=fixed",
+         "--set", "steady.settled_energy=0"],
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     summary = json.loads((out / "summary.json").read_text())

@@ -196,6 +196,26 @@ def test_lammps_failure_is_reported_with_lammps_message(tmp_path):
     assert list(elsewhere.iterdir()) == []
 
 
+def test_a_pile_still_moving_after_the_settle_fails_instead_of_being_tilted(straight, tmp_path):
+    # 20000 steps (1.4 sqrt(d/g)) after the start the grains are still falling: 0.44 m g d
+    # of kinetic energy per grain, above steady.settled_energy (0.1).
+    out = tmp_path / "run"
+    result = _run_cli(str(TINY), "--out", str(out), "--set", "protocol.settle_steps=20000")
+    assert result.returncode == 1, result.stderr
+    assert "Traceback" not in result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed"
+    assert "still moving at the end of the settle stage (step 20000)" in summary["message"]
+    assert "steady.settled_energy = 0.1" in summary["message"]
+    assert "protocol.settle_steps = 20000" in summary["message"]
+    assert summary["message"] in result.stderr
+    assert summary["steps"]["tilt"] is None and not (out / "series.dat").exists()
+    # The settled test pile passes, and says by how much in run.log.
+    (line,) = [x for x in (straight / "run.log").read_text().splitlines() if "settled:" in x]
+    energy = float(re.search(r"kinetic energy (\S+) m g d per grain", line).group(1))
+    assert 0 < energy < load_config(RESUME).steady.settled_energy
+
+
 def test_broken_deck_fails_cleanly_in_process(tmp_path):
     config = load_config(TINY)
     engine.prepare_run_dir(config, tmp_path, force=False)

@@ -30,7 +30,7 @@ def _older_store(tmp_path, edit):
 def test_a_point_under_an_older_hash_is_adopted_and_not_rerun(tmp_path):
     # Drop the settings a later version added (they take their defaults when read).
     added = ("pretilt_theta", "pretilt_steps", "target_rel_error", "min_average_steps",
-             "arrested_drift")  # fmt: skip
+             "arrested_drift", "settled_energy")  # fmt: skip
     sweep, out, point, old = _older_store(
         tmp_path, lambda line: "" if line.split(" =")[0] in added else line
     )

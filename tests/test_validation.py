@@ -51,8 +51,12 @@ def test_reference_point_has_a_steady_surface_flow_over_exponential_creep(tmp_pa
 STORE = Path(__file__).parents[1] / "validation" / "store"
 # A third of the averaging; snapshots every 25 000 steps instead of 50 000, so that the
 # shorter window still holds the 11 snapshots of lambda from displacements (snapshots do
-# not change the trajectory).
-REDUCED = {"protocol.average_steps": 500_000, "output.dump_every": 25_000}
+# not change the trajectory). Some committed mu_w = 1 points were tilted while still
+# collapsing (0.12 to 0.29 m g d of kinetic energy per grain, above steady.settled_energy):
+# a rerun follows their protocol, with the settle check off.
+REDUCED = {
+    "protocol.average_steps": 500_000, "output.dump_every": 25_000, "steady.settled_energy": 0.0,
+}  # fmt: skip
 BIN = 0.5  # d, output.bin_width of the committed points
 
 

@@ -37,6 +37,11 @@ DEFAULT_GRAIN_COUNT = 1000
 # The paper's "width 1.1d" read as 1.1 times the largest diameter (docs, "Sidewall gap").
 GAP_OVER_D_MAX = 1.1
 LATTICE_OVER_D_MAX = 1.05
+# Kinetic energy per grain, m g d (the height, in d, it could lift the grain), above which a
+# pile is still collapsing when the settle stage ends: a tenth, grains at 0.45 sqrt(gd).
+# Measured (docs, "Runs"): piles in the last tail of their settling up to 0.06, piles in
+# the middle of their collapse from 0.12 on.
+SETTLED_ENERGY = 0.1
 # Neighbour skin, in d: a fifth of the mean diameter is the usual choice for granular
 # flows (LAMMPS examples use 0.2-0.3 d); flowing grains move < 0.01 d per step here.
 NEIGHBOR_SKIN = 0.2
@@ -405,6 +410,12 @@ class Steady:
     arrested_drift: mean drift along the flow U = <flow rate> L / M_mobile, sqrt(gd),
         below which the pile has stopped, whatever its rms speed (grains that rock in
         place keep an rms speed but carry no flow).
+    settled_energy: translational kinetic energy per mobile grain, m g d, above which the
+        pile is still collapsing at the end of the settle stage: the run fails (status
+        ``failed``) instead of tilting it (0: off). The default, a tenth of m g d (grains
+        at 0.45 sqrt(gd) rms), lies between piles in the last tail of their settling (up
+        to 0.06 measured) and piles in the middle of their collapse (0.12 to 1; docs,
+        "Runs").
     target_rel_error: stop averaging once the relative standard errors of phi0, h and
         lambda are all at or below this (0: off, always protocol.average_steps, which is
         then the longest window); checked from min_average_steps on, each time the window
@@ -419,6 +430,7 @@ class Steady:
     min_effective_samples: float = 10.0
     arrested_speed: float = 1e-3
     arrested_drift: float = 1e-3
+    settled_energy: float = SETTLED_ENERGY
     target_rel_error: float = 0.0
     min_average_steps: int = 500_000
 
@@ -448,6 +460,10 @@ class Steady:
         _require(
             self.arrested_drift >= 0, "steady.arrested_drift", self.arrested_drift, "must be >= 0"
         )
+        _require(
+            self.settled_energy >= 0, "steady.settled_energy", self.settled_energy,
+            "must be >= 0 (0: off)",
+        )  # fmt: skip
         _require(
             0 <= self.target_rel_error < 1,
             "steady.target_rel_error",

@@ -260,6 +260,8 @@ class HeapRun:
             self.progress.stage_done = True
             if name == "build":
                 self._command(self.templates.vote_setup())
+            elif name == "settle":
+                self._check_settled()
             elif name == "glue" and not replayed:
                 self.progress.bed = {
                     "grains": int(self._lmp.variable("n_bed")),
@@ -284,6 +286,21 @@ class HeapRun:
             limit = self.config.steady.max_transient_steps
             return "not_steady", f"not stationary {limit} steps after the tilt: {reason}"
         return "done", "finished"
+
+    def _check_settled(self) -> None:
+        """At the end of the settle stage: a pile still moving (translational kinetic
+        energy per grain above steady.settled_energy, m g d) is not tilted: RunError."""
+        limit = self.config.steady.settled_energy
+        energy = self.monitor[-1]["ke_mobile"] / self._lmp.natoms()
+        self._log(f"settled: kinetic energy {energy:.3g} m g d per grain (limit {limit:g})")
+        if limit and energy > limit:
+            raise RunError(
+                f"the pile is still moving at the end of the settle stage (step "
+                f"{self.progress.step}): kinetic energy {energy:.3g} m g d per grain, above "
+                f"steady.settled_energy = {limit:g}; it was not tilted. Settle it longer "
+                f"(protocol.settle_steps = {self.config.protocol.settle_steps}) or raise "
+                "steady.settled_energy (0: off)"
+            )
 
     def _resume_from(self, checkpoint: rundir.Checkpoint, stages: dict[str, str]) -> int:
         """Read the checkpoint, replay the definitions of the stages run so far; returns
