@@ -291,7 +291,11 @@ class HeapRun:
         """At the end of the settle stage: a pile still moving (translational kinetic
         energy per grain above steady.settled_energy, m g d) is not tilted: RunError."""
         limit = self.config.steady.settled_energy
-        energy = self.monitor[-1]["ke_mobile"] / self._lmp.natoms()
+        row = self.monitor[-1] if self.monitor else None
+        if row is None or row["step"] != self.progress.step:  # resumed, monitor.csv damaged
+            self._log("settled: not checked (monitor.csv has no line at the settle's end)")
+            return
+        energy = row["ke_mobile"] / self._lmp.natoms()
         self._log(f"settled: kinetic energy {energy:.3g} m g d per grain (limit {limit:g})")
         if limit and energy > limit:
             raise RunError(
