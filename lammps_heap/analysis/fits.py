@@ -255,10 +255,12 @@ def _curve_fit(name, model, x, y, err, p0, bounds, names, window) -> FitResult:
         return _failed(name, f"the fit did not converge ({exc})", len(x), window)
     perr = np.sqrt(np.diag(pcov))
     lo, hi = np.broadcast_to(bounds[0], popt.shape), np.broadcast_to(bounds[1], popt.shape)
+    # a parameter on the edge of its range (within a hundredth of its own error of it) is
+    # not measured by these points, whatever its error says
     pinned = [
         n
-        for n, v, a, b in zip(names, popt, lo, hi, strict=True)
-        if np.isclose(v, a, rtol=1e-6, atol=1e-9) or np.isclose(v, b, rtol=1e-6, atol=1e-9)
+        for n, v, e, a, b in zip(names, popt, perr, lo, hi, strict=True)
+        if min(abs(v - a), abs(b - v)) <= max(1e-9, 1e-6 * abs(v), 0.01 * e)
     ]
     if pinned:
         return _failed(name, f"not constrained by these points: {', '.join(pinned)} ran to "
