@@ -123,7 +123,7 @@ def test_an_analysis_is_a_result_object_that_reads_back_as_written(run):
     assert back.to_dict() == result.to_dict()
     assert repr(back.estimates) == repr(result.estimates)  # NaN errors: compared as written
     assert list(back.profiles.columns) == list(result.profiles.columns)
-    table = lh.analyze(result.profiles.rename(columns={"phi_projected": "phi"}))
+    table = lh.analyze(result.profiles.rename(columns={"phi_midplane": "phi"}))
     assert table.value("phi0") == pytest.approx(phi0.value, rel=0.05)
 
 

@@ -326,15 +326,18 @@ def _analysis(run_dir: Path, notes: list[str]) -> Analysis | None:
 
 def last_snapshot(run_dir: Path) -> tuple[int, pd.DataFrame] | None:
     """(step, grains) of the run's last snapshot: final.dump, else the last frame of
-    grains.dump; None without either."""
-    for name in ("final.dump", "grains.dump"):
-        path = run_dir / name
-        if path.exists():
-            last = None
-            for last in iter_dump(path):  # noqa: B007 - the last frame is wanted
-                pass
-            if last is not None:
-                return last
+    grains.dump or of its archive (raw/grains.dump.xz, a committed point); None without
+    any."""
+    from lammps_heap.rundir import raw
+
+    with raw.raw_files(run_dir) as files:
+        for path in (run_dir / "final.dump", files[raw.SNAPSHOTS]):
+            if path is not None and path.exists():
+                last = None
+                for last in iter_dump(path):  # noqa: B007 - the last frame is wanted
+                    pass
+                if last is not None:
+                    return last
     return None
 
 
@@ -369,7 +372,7 @@ def plot_run(run_dir: str | Path) -> RunFigures:
         note(notes, "time series: no monitor.csv")
     snapshot = last_snapshot(run_dir)
     if snapshot is None:
-        note(notes, "snapshot: no final.dump or grains.dump")
+        note(notes, "snapshot: no final.dump, grains.dump or raw/grains.dump.xz")
     else:
         step, frame = snapshot
         length = (
