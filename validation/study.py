@@ -393,15 +393,16 @@ def _paper_profiles(series, part: pd.DataFrame, rel: pd.DataFrame, mu_g, mu_w, o
     in an inset) for one friction pair."""
     colors = plots._colors(len(series))
     fig, (ax,) = _figure(size=(5.5, 5.0))
-    # the inset sits over the dilute top (phi < 0.45 above the surface), not the bulk
-    inset = ax.inset_axes((0.1, 0.62, 0.36, 0.3))
+    # the inset sits below the free surface at small phi, where no profile runs (the bulk
+    # is at phi ~ 0.87), the legend above the surface at large phi
+    inset = ax.inset_axes((0.1, 0.08, 0.4, 0.36))
     for s, color in zip(series, colors, strict=True):
         t, y0 = s.profiles, s.value("y0")
         ax.errorbar(t[s.phi_column], t["y"] - y0, xerr=t.get(f"{s.phi_column}_err"), fmt="-",
                     lw=1.0, elinewidth=0.5, color=color, label=s.label)  # fmt: skip
     ax.set(xlabel=r"$\phi$ (projected disc sum)", ylabel=r"$(y - y_0)/d$", ylim=(-40, 15),
            xlim=(0, 1.0))  # fmt: skip
-    ax.legend(loc="lower left", fontsize="x-small", frameon=False)
+    ax.legend(loc="upper right", fontsize="x-small", frameon=False)
     tan = np.tan(np.radians(part["theta"]))
     inset.errorbar(tan, part["l_nu"], yerr=part["l_nu_err"], fmt="o", ms=3, capsize=2,
                    color="k")  # fmt: skip
