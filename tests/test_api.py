@@ -20,6 +20,7 @@ from lammps_heap import cli, rundir
 from lammps_heap import sweep as sw
 from lammps_heap.engine.reporters import ProgressBar, default_reporters
 from lammps_heap.errors import ConfigError, RunDirError
+from lammps_heap.sweep.grid import SweepAnalysis
 
 from .conftest import TINY
 
@@ -161,7 +162,9 @@ def test_an_analysis_stored_before_schema_2_loads_and_says_analyze_again():
     assert "schema" not in stored
     result = lh.Analysis.from_dict(stored)
     doc = result.to_dict()
-    assert _holds(doc, stored) and doc["schema"] == 1
+    # schema 1 called the projected disc sum phi_disc: read under its new name
+    assert stored["phi_column"] == "phi_disc" and doc["phi_column"] == "phi_projected"
+    assert _holds(doc, {**stored, "phi_column": "phi_projected"}) and doc["schema"] == 1
     assert any("analyze again" in n for n in result.notes)
     assert result.estimate("lambda_below_h") is None
     assert "analyze again" in result.reason("lambda_below_h")
@@ -207,7 +210,8 @@ def test_a_sweep_store_written_before_is_read(tmp_path):
             (point / "analysis.json").touch()  # newer than summary.json, as the sweep left it
             assert sw.stored_status(point) == "done"
             stored = json.loads((point / "analysis.json").read_text())
-            analysis, reason = sw.analyse_point(point)
+            # the validation study fits the projected disc sum (its sweep files say so)
+            analysis, reason = sw.analyse_point(point, SweepAnalysis(solid_fraction="projected"))
             assert analysis is not None, reason
             if stored.get("schema", 1) >= 2:
                 assert analysis.to_dict()["h"] == stored["h"]  # served as stored

@@ -106,7 +106,9 @@ def test_analyze_coarse_grain_gives_the_same_fits_side_by_side_and_stores_them(
     for key in ("momentum_balance_per_bin", "binned_momentum_balance_per_bin"):
         assert cg_doc[key]["smooth"] == 0.0 and cg_doc[key]["residual_xy"] is not None
     # the bulk disc fraction is the same quantity either way
-    assert cg_doc["phi0"]["value"] == pytest.approx(doc["phi0"]["value"], abs=0.03)
+    # the coarse-grained phi is the projected disc sum's (the binned fit takes the
+    # mid-plane section by default)
+    assert cg_doc["phi0"]["value"] == pytest.approx(doc["phi0_projected"]["value"], abs=0.03)
     stored = lh.load_analysis(contact_run_dir)
     assert stored.coarse is not None and stored.coarse.kernel == lh.Kernel("gaussian", 0.4)
     assert stored.coarse.value("phi0") == pytest.approx(cg_doc["phi0"]["value"])

@@ -62,7 +62,8 @@ def keep(store: Path) -> bool:
             if analysis.get("schema") != 2 or analysis.get("phi_column") != "phi_projected":
                 analyze_run_dir(point, solid_fraction=SOLID_FRACTION).save(point)
             sizes = raw.pack(point, (int(window[0]), int(window[1])))
-            print(f"{point}: packed " + ", ".join(f"{k} {v / 1e6:.2f} MB" for k, v in sizes.items()))
+            packed = ", ".join(f"{k} {v / 1e6:.2f} MB" for k, v in sizes.items())
+            print(f"{point}: packed {packed}")
         elif not all(a.exists() for a in archives):
             print(f"{point}: no raw data on this machine and none archived", file=sys.stderr)
             continue

@@ -3,10 +3,14 @@
     python validation/reference_point.py [--run-dir DIR] [--skip-run]
 
 Runs validation/reference-34deg.toml into DIR through the Python API (unless --skip-run),
-analyses it, copies the small outputs (summary, analysis, steady-state verdict, profiles,
-monitored series, run log) into validation/results/reference-34deg/ and draws
-profiles.png there with the package's own drawings: phi (exact disc areas, and discs
-counted at their centres) and V_x (semi-log) against y with their fits, and mu against I.
+analyses it, packs its raw data (every profile block and the window's snapshots, xz:
+lammps_heap.rundir.raw), copies the small outputs (summary, analysis, steady-state
+verdict, profiles, monitored series, run log) and raw/ into
+validation/results/reference-34deg/, so that `lammps-heap analyze` of that folder
+recomputes its analysis.json from a fresh clone, and draws profiles.png there with the
+package's own drawings: phi (the mid-plane section fitted, and the projected discs
+counted at their centres), V_x (semi-log) with the three lambda readings, mu against I,
+and the local decay length against (y0 - y)/h and (y0 - y)/h_v.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import sys
 from pathlib import Path
 
 import lammps_heap as lh
+from lammps_heap.rundir import raw
 
 HERE = Path(__file__).resolve().parent
 CONFIG = HERE / "reference-34deg.toml"
@@ -33,7 +38,7 @@ def figure(analysis: lh.Analysis, out: Path) -> None:
     axes[0].plot(t["phi_disc_centre"], t["y"], "-", lw=0.6, alpha=0.6, color="grey",
                  label="discs at centres")  # fmt: skip
     axes[0].legend(fontsize=8, frameon=False)
-    axes[0].figure.savefig(out, dpi=120)
+    axes[0].figure.savefig(out, dpi=110)
 
 
 def main() -> int:
@@ -50,6 +55,12 @@ def main() -> int:
             print(f"not run: {exc}", file=sys.stderr)
     analysis = lh.analyze(run_dir)  # writes analysis.json and profiles.csv
     RESULTS.mkdir(parents=True, exist_ok=True)
+    summary = lh.RunSummary.load(run_dir)
+    window = summary.steps.averaging_window if summary.steps is not None else None
+    if (run_dir / raw.PROFILES).exists() and window is not None:
+        raw.pack(run_dir, window)
+        shutil.rmtree(RESULTS / raw.RAW_DIR, ignore_errors=True)
+        shutil.copytree(run_dir / raw.RAW_DIR, RESULTS / raw.RAW_DIR)
     for name in KEEP:
         if (run_dir / name).exists():
             shutil.copy2(run_dir / name, RESULTS / name)
