@@ -76,3 +76,92 @@ def two_exponential_creep(y: np.ndarray) -> np.ndarray:
                      np.log(0.02) + (y - Y_CREEP_TOP) / 2)  # fmt: skip
     log_v = np.where(y < y_b, np.log(0.02) + (y_b - Y_CREEP_TOP) / 2.0 + (y - y_b) / 8.0, log_v)
     return np.exp(log_v)
+
+
+# ------------------------------------------------------------------ markers that are true
+# A test that starts LAMMPS must be marked `lammps`, and one marked `lammps` must start it
+# or use a fixture that did: checked on every test (a wrong marker fails it). Counted as
+# a start: the lammps module opened in this process, a child started here that runs LAMMPS
+# (lmp, mpiexec, `lammps-heap`/`python -m lammps_heap` run, sweep, resume, crosscheck,
+# examples/python_api.py), and a sweep run from here that ran points (its workers start
+# the runs in processes of their own).
+_STARTS: list[str] = []
+_FIXTURES_THAT_RAN_LAMMPS: set[str] = set()
+_HEAP_WORDS = ("run", "sweep", "resume", "crosscheck")
+
+
+def starts_lammps(args: object) -> bool:
+    """Whether a command line starts a LAMMPS run."""
+    words = [str(a) for a in args] if isinstance(args, list | tuple) else str(args).split()
+    if not words:
+        return False
+    if Path(words[0]).name in ("lmp", "mpiexec", "mpirun"):
+        return True
+    text = " ".join(words)
+    heap = ("lammps_heap" in text or "lammps-heap" in text) and any(w in _HEAP_WORDS for w in words)
+    return heap or "python_api.py" in text
+
+
+def _lammps_starts() -> int:
+    return len(_STARTS)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    import lammps
+
+    import lammps_heap.api
+    import lammps_heap.sweep
+    import lammps_heap.sweep.execution
+
+    original_popen = subprocess.Popen.__init__
+
+    def popen(self, args, *rest, **kwargs):  # type: ignore[no-untyped-def]
+        if starts_lammps(args):
+            _STARTS.append(str(args))
+        return original_popen(self, args, *rest, **kwargs)
+
+    subprocess.Popen.__init__ = popen  # type: ignore[method-assign]
+    original_init = lammps.lammps.__init__
+
+    def init(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        _STARTS.append("lammps module")
+        return original_init(self, *args, **kwargs)
+
+    lammps.lammps.__init__ = init  # type: ignore[method-assign]
+    original_sweep = lammps_heap.sweep.execution.run_sweep
+
+    def run_sweep(*args, **kwargs):  # type: ignore[no-untyped-def]
+        report = original_sweep(*args, **kwargs)
+        if report.ran:
+            _STARTS.append(f"a sweep that ran {report.ran} points")
+        return report
+
+    for module in (lammps_heap.sweep.execution, lammps_heap.sweep, lammps_heap.api):
+        if getattr(module, "run_sweep", None) is original_sweep:
+            module.run_sweep = run_sweep  # type: ignore[attr-defined]
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_fixture_setup(fixturedef, request):  # type: ignore[no-untyped-def]
+    before = _lammps_starts()
+    try:
+        return (yield)
+    finally:
+        if _lammps_starts() > before:
+            _FIXTURES_THAT_RAN_LAMMPS.add(fixturedef.argname)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_call(item: pytest.Item):  # type: ignore[no-untyped-def]
+    before = _lammps_starts()
+    result = yield  # a failing test raises here, and its own failure is what is reported
+    started = _lammps_starts() > before
+    uses = _FIXTURES_THAT_RAN_LAMMPS & set(getattr(item, "fixturenames", ()))
+    marked = item.get_closest_marker("lammps") is not None
+    if started and not marked:
+        raise AssertionError(f"{item.nodeid} starts LAMMPS: mark it @pytest.mark.lammps")
+    if marked and not (started or uses):
+        raise AssertionError(
+            f"{item.nodeid} is marked lammps but neither it nor its fixtures start LAMMPS"
+        )
+    return result

@@ -62,6 +62,7 @@ def test_covered_fraction_counts_overlaps_once_and_wraps_in_x():
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_reads_the_decks_ave_chunk_file_by_its_header(tiny_run):
     config, out = tiny_run
     chunks = read_ave_chunk(out / "profiles.dat")
@@ -83,6 +84,7 @@ def test_reads_the_decks_ave_chunk_file_by_its_header(tiny_run):
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_run_directory_analysis_text_and_json(tiny_run, capsys):
     _, out = tiny_run
     assert cli.main(["analyze", str(out)]) == 0
@@ -273,6 +275,7 @@ def test_displacement_velocity_recovers_the_grains_speeds_across_the_periodic_bo
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_a_run_packed_to_its_raw_archives_is_analysed_again_to_the_same_numbers(tiny_run, tmp_path):
     import shutil
 

@@ -79,6 +79,7 @@ def run(tmp_path_factory) -> tuple[Path, lh.RunSummary]:
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_run_point_returns_a_typed_summary(run):
     out, summary = run
     assert isinstance(summary, lh.RunSummary)
@@ -97,6 +98,7 @@ def test_run_point_returns_a_typed_summary(run):
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_run_draws_its_pictures_and_plot_run_dir_redraws_them(run, capsys):
     out, _ = run
     names = sorted(p.name for p in out.glob("*.p[nd][gf]"))
@@ -111,6 +113,7 @@ def test_run_draws_its_pictures_and_plot_run_dir_redraws_them(run, capsys):
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_an_analysis_is_a_result_object_that_reads_back_as_written(run):
     out, _ = run
     result = lh.analyze(out)
@@ -129,6 +132,7 @@ def test_an_analysis_is_a_result_object_that_reads_back_as_written(run):
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_messages_to_python_callers_name_arguments_not_flags(run, capsys):
     out, _ = run
     with pytest.raises(ConfigError) as python:
@@ -173,7 +177,12 @@ def test_an_analysis_stored_before_schema_2_loads_and_says_analyze_again():
 
 # ------------------------------------------------------------------------- stores by main
 @pytest.mark.skipif(not STORES, reason="no validation store in this checkout")
-@pytest.mark.parametrize("summary", STORES, ids=[p.parent.name for p in STORES])
+# The first point in the fast tier, every other in the slow one (each redraws its pictures).
+@pytest.mark.parametrize(
+    "summary",
+    [pytest.param(p, marks=() if k == 0 else pytest.mark.slow) for k, p in enumerate(STORES)],
+    ids=[p.parent.name for p in STORES],
+)
 def test_run_directories_written_before_are_read(summary, tmp_path):
     point = summary.parent
     stored = json.loads((point / "analysis.json").read_text())
@@ -194,6 +203,7 @@ def test_run_directories_written_before_are_read(summary, tmp_path):
 
 
 @pytest.mark.skipif(not STORES, reason="no validation store in this checkout")
+@pytest.mark.slow
 def test_a_sweep_store_written_before_is_read(tmp_path):
     # validation/store/* were written by earlier versions (their points' hashes predate
     # settings added since, so a sweep file names other points now): their index, every
@@ -231,6 +241,7 @@ def _python_section(readme: str) -> str:
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_the_readme_python_section_runs(tmp_path):
     (tmp_path / "examples").symlink_to(ROOT / "examples")
     script = tmp_path / "readme.py"
@@ -243,6 +254,7 @@ def test_the_readme_python_section_runs(tmp_path):
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_the_example_script_runs_a_point_and_a_sweep(tmp_path):
     result = subprocess.run(
         [sys.executable, str(ROOT / "examples" / "python_api.py")], cwd=tmp_path,

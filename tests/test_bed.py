@@ -42,6 +42,7 @@ def test_the_floor_hole_rule_is_the_touching_spheres_distance():
 
 @pytest.mark.lammps
 @pytest.mark.parametrize("seed", [12, 3])
+@pytest.mark.slow
 def test_no_grain_falls_through_a_bed_with_holes(tmp_path, seed):
     # 120 grains in a 10 d cell with short settling: before the floor stayed under the
     # bed, seed 12 lost atoms through a 1.36 d gap ("ERROR: Lost atoms"). The floor now

@@ -369,6 +369,7 @@ def _cli(*args: str, **kw) -> subprocess.CompletedProcess:
     )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_bad_input_through_the_real_command_line(bad):
     for args in (["deck", str(bad["binary.toml"])], ["sweep", str(bad["a_dir"])],
                  ["analyze", str(bad["ragged.csv"])], ["deck", "--bogus"]):  # fmt: skip
@@ -381,6 +382,7 @@ def test_bad_input_through_the_real_command_line(bad):
 
 # From 0.15 s on the package's own code runs (imports, the lock, the deck, LAMMPS); the
 # first few tens of milliseconds are the interpreter's start-up, before any of it.
+@pytest.mark.lammps
 @pytest.mark.parametrize("delay", [0.15, 0.3, 0.5, 0.8])
 def test_ctrl_c_in_the_first_fraction_of_a_second_is_a_clean_exit(tmp_path, delay):
     proc = subprocess.Popen(
@@ -399,6 +401,7 @@ def test_ctrl_c_in_the_first_fraction_of_a_second_is_a_clean_exit(tmp_path, dela
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_sigterm_to_the_parent_of_two_ranks_stops_the_ranks(tmp_path):
     import psutil
 

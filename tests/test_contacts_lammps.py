@@ -44,6 +44,7 @@ def _residuals(config, snapshot, forces):
     return np.abs(total - predicted)[mobile].max(axis=1), np.abs(total[mobile]).max()
 
 
+@pytest.mark.slow
 def test_dumped_contact_forces_sum_to_each_grains_total_force(contact_run):
     config, snapshots, contacts = contact_run
     m = config.material
@@ -87,6 +88,7 @@ def contact_run_dir(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_analyze_coarse_grain_gives_the_same_fits_side_by_side_and_stores_them(
     contact_run_dir, capsys
 ):
@@ -120,6 +122,7 @@ def test_analyze_coarse_grain_gives_the_same_fits_side_by_side_and_stores_them(
     assert "per depth, xy" in report
 
 
+@pytest.mark.slow
 def test_coarse_grain_of_a_run_without_contacts_says_what_is_missing(contact_run_dir, tmp_path):
     import shutil
 

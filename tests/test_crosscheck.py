@@ -33,8 +33,6 @@ from lammps_heap.crosscheck.reference import (
 from lammps_heap.deck import environment, render_deck
 from lammps_heap.errors import RunError
 
-pytestmark = pytest.mark.lammps
-
 DEFAULT = load_config(None)
 SCENARIOS = {s.name: s for s in crosscheck.scenarios(DEFAULT)}
 # The configured kernels every full cross-check runs with: auto (the default: hooke_history
@@ -79,6 +77,8 @@ def _kernel_of(setting: str, scenario) -> str:
     return {"equal_mass": "hooke_history", "constant_density": "granular"}[scenario.mass_model]
 
 
+@pytest.mark.slow
+@pytest.mark.lammps
 def test_crosscheck_passes_with_either_kernel(kernel_rows):
     setting, rows = kernel_rows
     assert all(r["pass"] for r in rows)
@@ -102,6 +102,8 @@ def _rows(rows: list[dict], name: str) -> dict[str, dict]:
 
 
 @pytest.mark.parametrize("name", list(SCENARIOS))
+@pytest.mark.lammps
+@pytest.mark.slow
 def test_scenario(kernel_rows, name):
     rows = _rows(kernel_rows[1], name)
     assert rows and all(r["pass"] for r in rows.values()), rows
@@ -154,6 +156,8 @@ def _check_kernel_difference(rows: dict[str, dict]) -> None:
     assert len(rows) == 8
 
 
+@pytest.mark.slow
+@pytest.mark.lammps
 def test_crosscheck_passes_with_mu_w_1_and_mu_g_0_5():
     code, out, err = _run_cli(
         ["crosscheck", "--set", "material.mu_w=1", "--set", "material.mu_g=0.5"]
@@ -179,6 +183,7 @@ def _tangentially_damped(line: str) -> str:
 
 
 @pytest.mark.parametrize("kernel", KERNEL_SETTINGS)
+@pytest.mark.lammps
 def test_a_deck_with_tangential_damping_fails_the_crosscheck(kernel):
     config = _config(kernel)
     selected = [crosscheck.Oblique("sidewall", "equal_mass"), crosscheck.Packing("equal_mass")]
@@ -196,6 +201,7 @@ def test_a_deck_with_tangential_damping_fails_the_crosscheck(kernel):
 
 
 @pytest.mark.parametrize("kernel", KERNEL_SETTINGS)
+@pytest.mark.lammps
 def test_a_bed_grain_without_fix_freeze_fails_the_crosscheck(kernel):
     config = _config(kernel)
     bed = [s for s in SCENARIOS.values() if isinstance(s, crosscheck.HeadOn)]
@@ -303,6 +309,8 @@ def test_conventions_presets_cover_the_kernels():
 
 
 @pytest.mark.parametrize("kernel", ("hooke_history", "granular"))
+@pytest.mark.lammps
+@pytest.mark.slow
 def test_the_kernel_conventions_pass_the_grain_pair_scenes(equal_mass_lammps, kernel):
     rows = _rows_with(equal_mass_lammps[kernel], CONVENTIONS[kernel])
     assert all(r.passed for r in rows.values()), [r for r in rows.values() if not r.passed]
@@ -310,6 +318,7 @@ def test_the_kernel_conventions_pass_the_grain_pair_scenes(equal_mass_lammps, ke
 
 @pytest.mark.parametrize("wrong", list(WRONG))
 @pytest.mark.parametrize("kernel", ("hooke_history", "granular"))
+@pytest.mark.lammps
 def test_a_reference_with_the_wrong_conventions_fails_the_step_by_step_rows(
     equal_mass_lammps, kernel, wrong
 ):
@@ -335,6 +344,7 @@ def test_bad_input_exits_2():
     assert "material.mu_w" in err
 
 
+@pytest.mark.lammps
 def test_a_lammps_error_is_a_run_error_and_the_next_scene_runs():
     lost = crosscheck.Grain((0.0, 0.0, 0.0), 1.0, 1.0, velocity=(1e5, 0.0, 0.0))
     with pytest.raises(RunError, match="Lost atoms"):

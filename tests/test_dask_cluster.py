@@ -97,6 +97,7 @@ def _blocks(path: Path, kind: str) -> list[int]:
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_a_sweep_on_a_real_scheduler_survives_a_worker_killed_mid_point(cluster, tmp_path):
     import psutil
 

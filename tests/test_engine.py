@@ -81,11 +81,35 @@ def test_complete_run_leaves_every_file(straight):
     assert (straight / "deck.lmp").read_text() == rendered
 
 
+def test_a_finished_run_is_analysed_and_its_raw_archives_give_the_same_analysis(straight, tmp_path):
+    # The fast tier's analysis of a real run: every reading, the jackknife, the three
+    # solid fractions, and the same numbers again from the raw archives alone.
+    import shutil
+
+    from lammps_heap.analysis import analyze_run_dir
+    from lammps_heap.rundir import raw
+
+    copy = tmp_path / "run"
+    shutil.copytree(straight, copy)
+    first = analyze_run_dir(copy)
+    doc = first.to_dict()
+    assert doc["schema"] == 2 and doc["phi_column"] == "phi_midplane"
+    assert 0.6 < doc["phi0_midplane"]["value"] < doc["phi0_projected"]["value"] < 0.96
+    assert first.jackknife and all(v >= 0 for v in first.jackknife.values() if v == v)
+    assert doc["h"]["stderr"] >= doc["h"]["stderr_fit"]  # the larger of fit and jackknife
+    raw.pack(copy, first.window)
+    for name in ("profiles.dat", "grains.dump"):
+        (copy / name).unlink()
+    again = analyze_run_dir(copy).to_dict()
+    assert {**again, "source": doc["source"]} == doc
+
+
 def test_profiles_cover_the_tilt_on_one_block_each(straight):
     steps = _block_steps(straight / "profiles.dat", "ave_chunk")
     assert steps == list(range(162_000, 300_001, 2000))
 
 
+@pytest.mark.slow
 def test_same_seed_same_numbers_other_seed_other_numbers(straight, tmp_path):
     again = tmp_path / "again"
     assert _run_cli(str(RESUME), "--out", str(again)).returncode == 0
@@ -98,6 +122,7 @@ def test_same_seed_same_numbers_other_seed_other_numbers(straight, tmp_path):
     assert a != b
 
 
+@pytest.mark.slow
 def test_engine_run_matches_plain_lmp(tmp_path):
     # The engine runs the deck in chunks (run N pre no post no): without checkpoints the
     # trajectory is the one a stock `lmp -in deck.lmp` computes, bit for bit. (A
@@ -115,6 +140,7 @@ def test_engine_run_matches_plain_lmp(tmp_path):
     assert (plain / "profiles.dat").read_bytes() == (out / "profiles.dat").read_bytes()
 
 
+@pytest.mark.slow
 def test_relative_run_directory(tmp_path):
     # As in the README's quick start: --out relative to the current directory.
     result = _run_cli(str(TINY), "--out", "runs/rel", "--set", "steady.mode=fixed", cwd=tmp_path)
@@ -125,6 +151,7 @@ def test_relative_run_directory(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"]
 
 
+@pytest.mark.slow
 def test_refuses_a_finished_run_without_force(straight, tmp_path):
     result = _run_cli(str(RESUME), "--out", str(straight))
     assert result.returncode == 2
@@ -138,6 +165,7 @@ def _measuring(run_dir: Path) -> bool:
 
 
 @pytest.mark.parametrize("how", [signal.SIGINT, signal.SIGKILL])
+@pytest.mark.slow
 def test_interrupt_then_resume_gives_a_straight_runs_statistics(straight, tmp_path, how):
     out = tmp_path / "run"
     proc = subprocess.Popen(
@@ -196,6 +224,7 @@ def test_lammps_failure_is_reported_with_lammps_message(tmp_path):
     assert list(elsewhere.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_a_pile_still_moving_after_the_settle_fails_instead_of_being_tilted(straight, tmp_path):
     # 20000 steps (1.4 sqrt(d/g)) after the start the grains are still falling: 0.44 m g d
     # of kinetic energy per grain, above steady.settled_energy (0.1).
@@ -230,6 +259,7 @@ def test_broken_deck_fails_cleanly_in_process(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text())["status"] == "failed"
 
 
+@pytest.mark.slow
 def test_detection_on_a_short_real_run_at_low_angle_is_arrested(tmp_path):
     out = tmp_path / "run"
     result = _run_cli(
@@ -245,6 +275,7 @@ def test_detection_on_a_short_real_run_at_low_angle_is_arrested(tmp_path):
     assert (out / "steady.json").exists() and (out / "final.dump").exists()
 
 
+@pytest.mark.slow
 def test_a_real_run_at_low_angle_is_arrested_by_its_drift_alone(tmp_path):
     # The rms rule switched off (arrested_speed = 0): only the mean drift along the flow
     # can call the pile stopped, and it does, well before max_transient_steps.
@@ -262,6 +293,7 @@ def test_a_real_run_at_low_angle_is_arrested_by_its_drift_alone(tmp_path):
     assert summary["steps"]["final"] < 160_000 + 400_000
 
 
+@pytest.mark.slow
 def test_detection_on_a_short_real_run_finds_a_steady_window(tmp_path):
     out = tmp_path / "run"
     result = _run_cli(
@@ -281,6 +313,7 @@ def test_detection_on_a_short_real_run_finds_a_steady_window(tmp_path):
     assert series["step"].iloc[-1] == summary["steps"]["final"]
 
 
+@pytest.mark.slow
 def test_too_short_a_budget_is_not_steady(tmp_path):
     out = tmp_path / "run"
     result = _run_cli(
@@ -298,6 +331,7 @@ def test_resume_refuses_a_finished_run(straight, capsys):
     assert "holds a finished run" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_two_ranks_run_the_same_protocol(tmp_path):
     out = tmp_path / "run"
     result = subprocess.run(
@@ -315,6 +349,7 @@ def test_two_ranks_run_the_same_protocol(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_a_pretilted_run_resumed_inside_its_pretilt_ends_as_a_straight_one(tmp_path):
     # Preparation from a flowing state: 60 degrees for 60000 steps after the glue, then
     # theta. Killed while it is in the pretilt stage, resumed, it ends with the steps and
@@ -360,6 +395,7 @@ def test_a_pretilted_run_resumed_inside_its_pretilt_ends_as_a_straight_one(tmp_p
     assert pretilt_flow(out) > 0.5 * pretilt_flow(straight)
 
 
+@pytest.mark.slow
 def test_averaging_stops_once_phi0_h_and_lambda_reach_the_target_precision(tmp_path, monkeypatch):
     # The tiny pile has no creep zone, so its lambda never has an error bar: with the real
     # precision the target is never reached and the window is the full average_steps.

@@ -25,6 +25,7 @@ def _tanh_case(rng, phi0=0.84, y0=30.0, l_nu=2.5, noise=0.01):
     return y, phi, np.full(len(y), noise)
 
 
+@pytest.mark.slow
 def test_tanh_recovers_its_parameters_with_honest_errors():
     results = [
         fits.fit_solid_fraction(*_tanh_case(np.random.default_rng(s))) for s in range(N_SEEDS)
@@ -78,6 +79,7 @@ def test_creep_without_errors_uses_the_scatter():
     assert r.ok and abs(r["lambda"].value - 3.0) < 4 * r["lambda"].stderr
 
 
+@pytest.mark.slow
 def test_mu_of_i_recovers_jop_parameters():
     mu_s, mu_2, i0 = np.tan(np.radians(20.9)), np.tan(np.radians(32.76)), 0.279
     results = []
@@ -290,6 +292,7 @@ def _static_bed_tanh(rng, noise=0.02):
     return y, np.clip(phi, 0, None), err
 
 
+@pytest.mark.slow
 def test_tanh_is_not_pinned_by_near_static_bins_and_its_errors_are_honest():
     results = [fits.fit_solid_fraction(*_static_bed_tanh(np.random.default_rng(s)))
                for s in range(N_HARD)]  # fmt: skip
@@ -324,6 +327,7 @@ def test_honest_errors_are_left_as_they_are():
     assert "larger than the scatter" in r.misfit
 
 
+@pytest.mark.slow
 def test_mu_of_i_with_errors_in_both_variables():
     mu_s, mu_2, i0 = 0.3, 0.55, 0.1
     both, mu_only = [], []

@@ -69,6 +69,7 @@ def test_a_resume_needs_an_existing_directory_and_a_file_is_not_one(tmp_path):
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_run_and_resume_into_a_live_run_are_refused_and_touch_nothing(tmp_path):
     out = tmp_path / "run"
     proc = _holder(out)
@@ -94,6 +95,7 @@ def test_run_and_resume_into_a_live_run_are_refused_and_touch_nothing(tmp_path):
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_two_runs_started_together_give_one_run_and_one_refusal(tmp_path):
     out = tmp_path / "run"
     cmd = [

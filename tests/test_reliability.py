@@ -20,7 +20,6 @@ from lammps_heap.outputs import split_blocks
 
 from .conftest import DATA, wait_for
 
-pytestmark = pytest.mark.lammps
 RESUME = DATA / "resume.toml"
 # resume.toml as the [base] of a sweep file: the points have its configuration.
 SWEEP = "".join(
@@ -104,6 +103,8 @@ def _copy(src: Path, dst: Path) -> Path:
 
 
 # ------------------------------------------------------------------------- item 4
+@pytest.mark.slow
+@pytest.mark.lammps
 def test_a_truncated_newest_checkpoint_falls_back_to_the_older_one(killed, straight, tmp_path):
     out = _copy(killed, tmp_path / "run")
     (newest, path), (older, _) = list(rundir.iter_checkpoints(out))
@@ -120,6 +121,8 @@ def test_a_truncated_newest_checkpoint_falls_back_to_the_older_one(killed, strai
 
 
 @pytest.mark.parametrize("damage", ["deleted", "truncated", "wrong_shape"])
+@pytest.mark.slow
+@pytest.mark.lammps
 def test_a_damaged_state_json_resumes_from_the_checkpoint_records(
     killed, straight, tmp_path, damage
 ):
@@ -139,6 +142,8 @@ def test_a_damaged_state_json_resumes_from_the_checkpoint_records(
     assert "state.json" in log and f"resumed at step {step}" in log
 
 
+@pytest.mark.slow
+@pytest.mark.lammps
 def test_no_readable_checkpoint_refuses_and_deletes_nothing(killed, tmp_path):
     out = _copy(killed, tmp_path / "run")
     (out / "state.json").unlink()
@@ -153,6 +158,7 @@ def test_no_readable_checkpoint_refuses_and_deletes_nothing(killed, tmp_path):
     assert set(after) == set(before) and after["profiles.dat"] == before["profiles.dat"]
 
 
+@pytest.mark.lammps
 def test_a_finished_run_with_damaged_state_and_summary_is_not_rerun(straight, tmp_path):
     out = _copy(straight, tmp_path / "run")
     for name in ("summary.json", "state.json"):
@@ -239,6 +245,8 @@ def _start_sweep(sweep_file: Path, out: Path) -> subprocess.Popen:
     )  # fmt: skip
 
 
+@pytest.mark.slow
+@pytest.mark.lammps
 def test_kill_9_of_a_sweep_stops_its_points_and_a_rerun_resumes_them(straight, tmp_path):
     sweep_file = tmp_path / "one.toml"
     sweep_file.write_text(ONE_POINT)
@@ -264,6 +272,8 @@ def test_kill_9_of_a_sweep_stops_its_points_and_a_rerun_resumes_them(straight, t
     _same_as_straight(point, straight)
 
 
+@pytest.mark.slow
+@pytest.mark.lammps
 def test_kill_9_of_a_point_process_resumes_from_its_checkpoint(straight, tmp_path):
     # Two points on one worker: the one killed resumes later, the other one still runs.
     sweep_file = tmp_path / "two.toml"
@@ -300,6 +310,7 @@ def test_kill_9_of_a_point_process_resumes_from_its_checkpoint(straight, tmp_pat
     _same_as_straight(point, straight)
 
 
+@pytest.mark.lammps
 def test_a_failed_point_killed_with_a_checkpoint_is_resumed_by_retry_failed(killed, tmp_path):
     # What older versions recorded for a point whose process was killed: failed.
     sweep_file = tmp_path / "one.toml"
@@ -336,6 +347,8 @@ def test_run_point_process_keeps_the_summary_of_a_live_point(tmp_path):
         holder.wait()
 
 
+@pytest.mark.slow
+@pytest.mark.lammps
 def test_a_point_process_dies_with_its_parent(tmp_path):
     # The parent (standing in for a Dask worker) starts a point process, then is killed.
     code = (
@@ -362,6 +375,7 @@ def test_a_point_process_dies_with_its_parent(tmp_path):
 
 
 # ------------------------------------------------------------------------- item 5
+@pytest.mark.lammps
 def test_a_bed_that_takes_every_grain_fails_the_run_instead_of_reporting_a_flow(tmp_path):
     # Load-time rules refuse such a configuration (tests/test_clean_errors.py); the engine
     # still checks what the glue stage did, for a configuration built around them.

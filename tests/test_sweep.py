@@ -242,6 +242,7 @@ def _attempts(run_dir: Path) -> int:
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_sweep_on_a_local_cluster_runs_every_point_and_a_failure_costs_one(store):
     index = _index(store)
     assert index[(30.0, None)]["status"] == "done"
@@ -262,6 +263,7 @@ def test_sweep_on_a_local_cluster_runs_every_point_and_a_failure_costs_one(store
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_results_tables_have_every_column(store):
     results = pd.read_csv(store / "results.csv")
     assert len(results) == 3
@@ -305,6 +307,7 @@ FIGURE_FILES = [
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_figures_are_written_and_redrawn_by_plot(store, capsys):
     figures = store / "figures"
     assert sorted(p.name for p in figures.glob("*.p*")) == sorted(FIGURE_FILES)
@@ -324,6 +327,7 @@ def test_figures_are_written_and_redrawn_by_plot(store, capsys):
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_store_skips_finished_retries_failed_and_runs_only_new_points(store, tmp_path):
     out = tmp_path / "out"
     shutil.copytree(store, out)
@@ -386,6 +390,7 @@ def _running_lammps(run_dir: Path) -> list[int]:
 
 @pytest.mark.lammps
 @pytest.mark.parametrize("whom", ["sweep", "group"])
+@pytest.mark.slow
 def test_interrupted_sweep_stops_its_points_and_resumes_them(tmp_path, whom):
     path = _write(tmp_path / "resumable.toml", RESUMABLE)
     out = tmp_path / "out"
