@@ -223,9 +223,10 @@ def weighted_line(
     return Line(float(a), float(b), cov, chi2_stated, len(x), absolute, s)
 
 
-def _curve_fit(name, model, x, y, err, p0, bounds, names, window) -> FitResult:
+def _curve_fit(name, model, x, y, err, p0, bounds, names, window, scatter=True) -> FitResult:
     """scipy's curve_fit under the error rule (module doc): the stated errors widened by
-    the scatter s that brings chi^2/dof to 1, taken as absolute."""
+    the scatter s that brings chi^2/dof to 1, taken as absolute (``scatter=False``: the
+    stated errors as they are, for intermediate fits)."""
     sigma, absolute = _errors(err, len(x))
     dof = max(1, len(x) - len(p0))
 
@@ -247,7 +248,7 @@ def _curve_fit(name, model, x, y, err, p0, bounds, names, window) -> FitResult:
         return float(np.sum(((y - model(x, *popt)) / widened(sigma, s)) ** 2))
 
     s = 0.0
-    if sigma is not None:
+    if sigma is not None and (scatter or not np.all(sigma > 0)):
         s = scatter_for(chi2_at, dof, float(np.std(y)) or 1.0)
     try:
         popt, pcov = run(s)
@@ -676,23 +677,30 @@ def fit_mu_of_i(
         return _failed("mu_of_i", "I spans less than a factor 3: mu(I) is not constrained",
                        len(i), window)  # fmt: skip
 
-    def fit(sigma: np.ndarray | None) -> FitResult:
+    def fit(sigma: np.ndarray | None, scatter: bool = True) -> FitResult:
         # mu_s, dmu = mu_2 - mu_s >= 0 and I0: mu(I) may not decrease with I.
         return _curve_fit(
             "mu_of_i", lambda x, ms, dm, i0: mu_of_i(x, ms, ms + dm, i0), i, m, sigma,
             p0=(float(m.min()), max(0.05, float(np.ptp(m))), float(np.median(i))),
             bounds=([0, 0, 1e-6], [5, 10, 1e3]), names=("mu_s", "dmu", "I0"), window=window,
+            scatter=scatter,
         )  # fmt: skip
 
-    result = fit(err)
-    if result.ok and err is not None and i_err is not None:
-        for _ in range(3):
-            dmu, i0 = result["dmu"].value, result["I0"].value
-            slope = dmu * i0 / (i0 + i) ** 2
-            refit = fit(np.sqrt(err**2 + (slope * i_err) ** 2))
-            if not refit.ok:
-                break
-            result = refit
+    if err is None or i_err is None:
+        return _mu_2_of(fit(err))
+    # the effective variances settle on the stated errors; the rule is applied once, last
+    result, sigma = fit(err, scatter=False), err
+    for _ in range(3):
+        if not result.ok:
+            break
+        dmu, i0 = result["dmu"].value, result["I0"].value
+        sigma = np.sqrt(err**2 + (dmu * i0 / (i0 + i) ** 2 * i_err) ** 2)
+        result = fit(sigma, scatter=False)
+    return _mu_2_of(fit(sigma))
+
+
+def _mu_2_of(result: FitResult) -> FitResult:
+    """mu_2 = mu_s + dmu with its error from the covariance, in place of dmu."""
     if result.ok:
         c = result.covariance
         assert c is not None  # an ok fit has its covariance
