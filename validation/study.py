@@ -302,6 +302,30 @@ def replica_spread(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def pooled_spread(spread: pd.DataFrame) -> pd.DataFrame:
+    """Per quantity, over every replicated configuration: the pooled ratio of the replica
+    spread to the stated error, sqrt(sum (n_i - 1) SD_i^2 / err_i^2 / sum (n_i - 1)), with
+    its degrees of freedom and the 68 % interval of a ratio estimated from that many
+    (chi-square; a ratio of 1 inside it: the stated errors are not refuted)."""
+    from scipy import stats as sps
+
+    rows = []
+    for q, part in spread.groupby("quantity", sort=False):
+        dof = int((part["n_seeds"] - 1).sum())
+        for column, name in (("sd_over_err", "stated"), ("sd_over_fit_err", "fit"),
+                             ("sd_over_jackknife_err", "jackknife")):  # fmt: skip
+            good = part[np.isfinite(part[column])]
+            k = int((good["n_seeds"] - 1).sum())
+            if not k:
+                continue
+            ratio = math.sqrt(float(((good["n_seeds"] - 1) * good[column] ** 2).sum()) / k)
+            lo, hi = (math.sqrt(sps.chi2.ppf(p, k) / k) for p in (0.16, 0.84))
+            rows.append({"quantity": q, "error": name, "dof": k, "ratio": ratio,
+                         "ratio_lo": ratio / hi, "ratio_hi": ratio / lo})  # fmt: skip
+        del dof
+    return pd.DataFrame(rows)
+
+
 def relations(combined: pd.DataFrame) -> pd.DataFrame:
     """Affine fits per friction pair and reading over the flowing configurations (seed
     replicas combined, :func:`combine`), for every lambda reading against h (tanh) and
@@ -615,6 +639,8 @@ def main(argv: list[str] | None = None) -> int:
     combined.to_csv(args.out / "configurations.csv", index=False, float_format="%.6g")
     rel.to_csv(args.out / "relations.csv", index=False, float_format="%.6g")
     spread.to_csv(args.out / "replicas.csv", index=False, float_format="%.6g")
+    pooled = pooled_spread(spread) if len(spread) else pd.DataFrame()
+    pooled.to_csv(args.out / "replicas_pooled.csv", index=False, float_format="%.4g")
     notes = figures(combined, rel, {s.name: s for s in stores}, args.out)
     (args.out / "points.md").write_text(markdown_tables(table, rel, spread))
     (args.out / "figures" / "notes.txt").write_text("\n".join(notes) + "\n")
