@@ -301,3 +301,24 @@ def test_a_run_packed_to_its_raw_archives_is_analysed_again_to_the_same_numbers(
     (clone / raw.ARCHIVES["profiles.dat"]).write_bytes(b"not xz")
     with pytest.raises(Exception, match="cannot be read"):
         analyze_run_dir(clone)
+
+
+@pytest.mark.slow
+def test_a_committed_point_with_raw_data_is_recomputed_from_a_fresh_clone(tmp_path):
+    # What a fresh clone has of a validation point: its small files and raw/ (LAMMPS's own
+    # profiles.dat and grains.dump are not committed). Its analysis.json comes back.
+    import shutil
+
+    from lammps_heap.analysis import analyze_run_dir
+
+    from .conftest import ROOT
+
+    point = ROOT / "validation/store/replicas/points/9506c55f0f35"
+    committed = json.loads((point / "analysis.json").read_text())
+    ignored = (ROOT / "validation/store/.gitignore").read_text().split("\n")
+    patterns = [line for line in ignored if line and not line.startswith("#")]
+    clone = tmp_path / point.name
+    shutil.copytree(point, clone, ignore=shutil.ignore_patterns(*patterns))
+    assert not (clone / "profiles.dat").exists() and (clone / "raw" / "grains.dump.xz").exists()
+    again = analyze_run_dir(clone, solid_fraction="projected").to_dict()
+    assert {**again, "source": committed["source"]} == committed
