@@ -119,7 +119,7 @@ def test_analyze_coarse_grain_gives_the_same_fits_side_by_side_and_stores_them(
     assert cli.main(["analyze", str(contact_run_dir), "--coarse-grain"]) == 0
     report = capsys.readouterr().out
     assert "coarse-grained profiles: gaussian kernel, w = 0.5 d, 10 frames" in report
-    assert "per depth, xy" in report
+    assert "per height, xy" in report
 
 
 @pytest.mark.slow

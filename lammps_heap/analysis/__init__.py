@@ -4,9 +4,9 @@
   and standard error, ``to_dict``/``load``) and :class:`CoarseAnalysis`;
 - :mod:`~lammps_heap.analysis.measure`: the pipeline that makes one from a run directory
   or a table; :mod:`~lammps_heap.analysis.report`: its account for the terminal;
-- :mod:`~lammps_heap.analysis.profiles`: depth profiles from ave/chunk blocks and
-  snapshots, the momentum balance;
-- :mod:`~lammps_heap.analysis.coarse_grain`: kernel coarse-grained depth fields from
+- :mod:`~lammps_heap.analysis.profiles`: profiles in y (the height above the floor)
+  from ave/chunk blocks and snapshots, the momentum balance;
+- :mod:`~lammps_heap.analysis.coarse_grain`: kernel coarse-grained fields in y from
   snapshots and contacts (:class:`CoarseAnalysis` holds their fits);
 - :mod:`~lammps_heap.analysis.fits`: the paper's fits, pure functions on any profile;
 - :mod:`~lammps_heap.analysis.stats`: statistical inefficiency, means with errors, the

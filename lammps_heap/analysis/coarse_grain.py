@@ -1,15 +1,16 @@
-"""Kernel coarse-grained depth profiles from per-grain snapshots and per-contact data.
+"""Kernel coarse-grained profiles in y (the height above the floor) from per-grain
+snapshots and per-contact data.
 
 Binning each grain at its centre layers every profile on the grain scale (a dense pile is
 made of layers about one diameter apart) and cannot place a contact's stress between the
 two grains that carry it. Coarse graining (Goldhirsch 2010; Weinhart, Thornton, Luding &
 Bokhove 2012, as in MercuryDPM's MercuryCG) spreads each grain's mass and momentum with a
 smooth kernel psi of width w, and each contact's stress along its branch vector. Here the
-fields depend on the depth y only: averaged over the periodic length L and the gap W, the
+fields depend on the height y only: averaged over the periodic length L and the gap W, the
 kernel is one-dimensional, psi(y) with integral 1, and every density is per slab area
 A = L W (so that A dy is the volume of a slab, as for the binned profiles).
 
-Fields at depth y (frame by frame, then averaged over the frames with standard errors):
+Fields at height y (frame by frame, then averaged over the frames with standard errors):
 
     rho(y)     = sum_i m_i psi(y - y_i) / A                    mass density
     p_a(y)     = sum_i m_i v_ia psi(y - y_i) / A               momentum density
@@ -44,7 +45,7 @@ The disc fraction is the kernel average of the exact equatorial-disc area fracti
 thin bin (checked in the tests). It is computed from exact circle-segment areas in slices
 of min(0.05 d, w/8), averaged with the kernel.
 
-Everything is vectorised over grains, contacts and depths (numpy, a kernel matrix per
+Everything is vectorised over grains, contacts and heights (numpy, a kernel matrix per
 frame); no Python loop runs over grains or contacts.
 """
 
@@ -114,7 +115,7 @@ class Kernel:
         return 0.5 + np.sign(s) * 1.25 * (a - 2 * a**3 + 2 * a**4 - 0.6 * a**5)
 
     def along(self, y: np.ndarray, y_a: np.ndarray, y_b: np.ndarray) -> np.ndarray:
-        """int_0^1 psi(y - y_a - s (y_b - y_a)) ds for each depth (rows) and segment from
+        """int_0^1 psi(y - y_a - s (y_b - y_a)) ds for each height (rows) and segment from
         y_a to y_b (columns), 1/d: the kernel averaged along a branch."""
         y = np.asarray(y, float)[:, None]
         y_a, y_b = np.asarray(y_a, float)[None, :], np.asarray(y_b, float)[None, :]
@@ -222,8 +223,8 @@ def grain_forces(grains: pd.DataFrame, contacts: pd.DataFrame, forces: np.ndarra
 
 @dataclass(frozen=True)
 class Frame:
-    """The coarse-grained fields of one snapshot on the depths ``y``: a dict of arrays
-    (one value per depth), densities per slab area A = L W."""
+    """The coarse-grained fields of one snapshot at the heights ``y``: a dict of arrays
+    (one value per height), densities per slab area A = L W."""
 
     step: int
     fields: dict[str, np.ndarray]
@@ -308,14 +309,14 @@ def coarse_grain_frame(
         fb.append(_products(force, centre - point))
         bed_force.append((point[:, 1], force))
     if out_wall is not None:
-        # a flat sidewall touches a grain at its own depth: the branch is along z only
+        # a flat sidewall touches a grain at its own height: the branch is along z only
         centre, point, force = out_wall
         y_m = centre[:, 1]
         ya.append(y_m)
         yb.append(point[:, 1])
         fb.append(_products(force, centre - point))
         psi_w = kernel.density(y[:, None] - y_m[None, :])
-        out["wall_contacts"] = psi_w.sum(axis=1)  # grains on a wall per d of depth
+        out["wall_contacts"] = psi_w.sum(axis=1)  # grains on a wall per d of height
         out["wall_fx"] = psi_w @ force[:, 0] / area
         out["wall_fy"] = psi_w @ force[:, 1] / area
         out["wall_fn"] = psi_w @ np.abs(force[:, 2]) / area
@@ -386,12 +387,12 @@ def _disc_fraction(
 
 @dataclass(frozen=True)
 class CoarseProfiles:
-    """Window-averaged coarse-grained profiles: ``table`` has one row per depth y and the
+    """Window-averaged coarse-grained profiles: ``table`` has one row per height y and the
     binned profiles' column names (mass_density, phi_projected, vx, sigma_xy, ..., wall_fx)
     with a ``<name>_err`` standard error beside each, plus the parts of the stress
     (``sigma_k_*`` kinetic, ``sigma_c_*`` contact) and the bed's force density.
-    ``fine``: the same fields (means only) on depths ``refine`` times closer, for
-    integrals such as the momentum balance when w is small against the depth spacing
+    ``fine``: the same fields (means only) at heights ``refine`` times closer, for
+    integrals such as the momentum balance when w is small against the bin spacing
     (None when refine = 1)."""
 
     table: pd.DataFrame
@@ -402,7 +403,7 @@ class CoarseProfiles:
 
 
 def refinement(spacing: float, kernel: Kernel) -> int:
-    """The odd factor that makes depths ``spacing`` apart at most w/2 apart."""
+    """The odd factor that makes heights ``spacing`` apart at most w/2 apart."""
     k = max(1, math.ceil(spacing / (0.5 * kernel.width) - 1e-9))
     return k if k % 2 else k + 1
 
@@ -469,8 +470,8 @@ def average_frames(
     table = pd.DataFrame({"y": y})
 
     def put(name: str, samples: np.ndarray, value: np.ndarray | None = None) -> None:
-        # frames where a depth holds no mass (velocity undefined) take the other frames'
-        # mean there; a depth empty in every frame gets 0
+        # frames where a height holds no mass (velocity undefined) take the other frames'
+        # mean there; a height empty in every frame gets 0
         seen = np.isfinite(samples)
         count = seen.sum(axis=0)
         fill = np.where(count > 0, np.where(seen, samples, 0.0).sum(0) / np.maximum(count, 1), 0)

@@ -37,7 +37,7 @@ import numpy as np
 from scipy import optimize
 
 # Window rules (docs, "Fits").
-BED_LAYERS = 1.5  # d: points below this depth belong to the glued bed row and its contacts
+BED_LAYERS = 1.5  # d: points below this height belong to the glued bed row and its contacts
 CREEP_TOP_FRACTION = 0.02  # creep zone: V_x below this fraction of V_x at the free surface
 NOISE_FLOOR_SIGMAS = 2.0  # ... and V_x at least this many standard errors above zero
 FLOWING_FRACTION = 0.1  # flowing layer by velocity: V_x above this fraction of its top value
@@ -344,7 +344,7 @@ def flowing_thickness(
     y: np.ndarray, vx: np.ndarray, y_surface: float, fraction: float = FLOWING_FRACTION
 ) -> FitResult:
     """Thickness of the flowing layer read from V_x: h_v = y_surface - y_c, where y_c is the
-    highest depth below the surface at which V_x falls below ``fraction`` (0.1) of V_x at
+    highest bin below the surface at which V_x falls below ``fraction`` (0.1) of V_x at
     the surface y_surface (the y0 of the tanh fit). A rule, not a fit: no error bar."""
     y, vx = _clean(y, vx)
     if len(y) < MIN_POINTS:
@@ -541,7 +541,7 @@ def fit_creep(
 
 @dataclass(frozen=True)
 class LocalDecay:
-    """The local decay length of V_x against depth: ell(y) = 1 / (d ln V_x / dy), in d.
+    """The local decay length of V_x against the height y: ell(y) = 1 / (d ln V_x / dy), in d.
 
     y: the centres of the bins where it could be measured; length, length_err: ell and
     its standard error; span: the width of the sliding window (d) over which
@@ -560,8 +560,8 @@ def local_decay_length(
 ) -> LocalDecay:
     """ell(y) = 1 / (d ln V_x/dy) from weighted straight-line fits of ln V_x (errors
     sigma_V/V) over a sliding window of ``span`` d centred on each bin. A single
-    exponential V_x ~ exp(y/lambda) gives ell = lambda at every depth; a creep profile
-    that is not one exponential shows ell drifting with depth (shared/notes/physics.md:
+    exponential V_x ~ exp(y/lambda) gives ell = lambda at every height; a creep profile
+    that is not one exponential shows ell drifting with height (shared/notes/physics.md:
     on the 34-degree reference point ell grows towards the flowing layer)."""
     y, vx = np.asarray(y, float), np.asarray(vx, float)
     err = None if vx_err is None else np.asarray(vx_err, float)

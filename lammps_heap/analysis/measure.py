@@ -66,7 +66,7 @@ def coarse_analysis(
     y_surface: float | None,
     creep_window: tuple[float, float] | None = None,
 ) -> CoarseAnalysis:
-    """Coarse-grain a window's snapshots and contacts on the binned profiles' depths, and
+    """Coarse-grain a window's snapshots and contacts at the binned profiles' heights, and
     make the same fits and momentum balance as for the binned profiles. ``y_surface``: the
     binned free surface y0, the top of the balance range of both (None: the CG fit's)."""
     import time
@@ -84,16 +84,16 @@ def coarse_analysis(
     phi_fit, flowing, creep, mu_fit = fit_profiles(table, "phi_projected", creep_window)
     top = y_surface if y_surface is not None else (phi_fit["y0"].value if phi_fit.ok else None)
     window = binned.window
-    # the balance integrates the fields over depth: on depths w/2 apart at most, then
-    # compared at the profile's own depths
+    # the balance integrates the fields over y: at heights w/2 apart at most, then
+    # compared at the profile's own heights
     fine = cg.fine if cg.fine is not None else table
     fine_cell = replace(cell, bin_width=float(fine["y"].iloc[1] - fine["y"].iloc[0]))
     fine_profiles = Profiles(fine, window, cg.n_frames, cg.n_frames)
     on_y = np.isin(np.round(fine["y"].to_numpy(), 9), np.round(y, 9))
-    balance = _at_depths(
+    balance = _at_heights(
         momentum_balance(fine_profiles, fine_cell, y_min=fits.BED_LAYERS, y_max=top), on_y
     )
-    per_bin = _at_depths(
+    per_bin = _at_heights(
         momentum_balance(fine_profiles, fine_cell, fits.BED_LAYERS, top, smooth=0.0), on_y
     )
     binned_per_bin = momentum_balance(binned, cell, y_min=fits.BED_LAYERS, y_max=top, smooth=0.0)
@@ -109,9 +109,9 @@ def coarse_analysis(
     )  # fmt: skip
 
 
-def _at_depths(balance: MomentumBalance, keep: np.ndarray) -> MomentumBalance:
-    """A balance made on fine depths (its residuals are the largest misses over all of
-    them), its table cut to the profile's own depths."""
+def _at_heights(balance: MomentumBalance, keep: np.ndarray) -> MomentumBalance:
+    """A balance made at fine heights (its residuals are the largest misses over all of
+    them), its table cut to the profile's own heights."""
     return replace(balance, table=balance.table[keep].reset_index(drop=True))
 
 
@@ -498,7 +498,7 @@ def block_jackknife(
     the whole measurement (profiles, window rules, fits) is redone with one group of
     blocks, and the snapshots taken during it, left out. It sees what the fits' errors
     cannot: the bins of a profile are not independent (a collective slip moves many
-    depths at once) and a window rule may move with the data. The partial profiles are
+    heights at once) and a window rule may move with the data. The partial profiles are
     weighted with the full window's errors. {} with fewer blocks than groups."""
     in_window = (chunks["step"] > window[0]) & (chunks["step"] <= window[1])
     steps = np.unique(chunks["step"][in_window])

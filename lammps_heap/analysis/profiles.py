@@ -2,7 +2,7 @@
 
 Profile building is kept apart from fitting (lammps_heap.analysis.fits): this module turns
 ``fix ave/chunk`` blocks and per-grain snapshots (read by lammps_heap.outputs) into a table
-per depth y (in d, from the floor), and the fits take any such table, from this package or
+per height y (in d, from the floor), and the fits take any such table, from this package or
 from elsewhere.
 
 Conventions (docs, "Profile columns"):
@@ -360,7 +360,7 @@ def derive_rheology(t: pd.DataFrame, cell: Cell) -> None:
 
 @dataclass(frozen=True)
 class MomentumBalance:
-    """Measured stresses against the weight above each depth minus the sidewalls' share.
+    """Measured stresses against the weight above each height minus the sidewalls' share.
 
     sigma_xy(y) = integral from y to the top of (rho g_x + f_wall,x) dy'
     sigma_yy(y) = integral from y to the top of (rho g_y + f_wall,y) dy'  (g_y < 0)

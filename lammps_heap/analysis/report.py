@@ -122,9 +122,9 @@ def _side_by_side(analysis: Analysis, coarse: CoarseAnalysis) -> list[str]:
     pairs = (
         ("balance residual xy", analysis.balance, coarse.balance, "residual_xy", "2 d"),
         ("balance residual yy", analysis.balance, coarse.balance, "residual_yy", "2 d"),
-        ("  per depth, xy", coarse.binned_balance_per_bin, coarse.balance_per_bin,
+        ("  per height, xy", coarse.binned_balance_per_bin, coarse.balance_per_bin,
          "residual_xy", "none"),
-        ("  per depth, yy", coarse.binned_balance_per_bin, coarse.balance_per_bin,
+        ("  per height, yy", coarse.binned_balance_per_bin, coarse.balance_per_bin,
          "residual_yy", "none"),
     )  # fmt: skip
     for label, binned, cg, attr, smooth in pairs:

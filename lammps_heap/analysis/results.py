@@ -386,11 +386,11 @@ class CoarseAnalysis(FitAccess):
     """The paper's fits on kernel coarse-grained profiles (lammps_heap.analysis.coarse_grain)
     of a run's averaging window, made beside the binned ones (``Analysis.coarse``).
 
-    ``profiles``: one row per depth (the binned profiles' y), the binned profiles' column
+    ``profiles``: one row per height (the binned profiles' y), the binned profiles' column
     names (phi_projected, vx, sigma_xy, mu, inertial_number, ...) with their errors.
     ``balance``: the momentum balance of the coarse-grained stresses, smoothed over 2 d as
     the binned one; ``balance_per_bin`` and ``binned_balance_per_bin``: both without any
-    smoothing (depth by depth), over the same range (bed layers to the binned y0).
+    smoothing (bin by bin), over the same range (bed layers to the binned y0).
     ``seconds``: the time the coarse graining took (frames and contacts per second).
     """
 
