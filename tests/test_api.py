@@ -156,8 +156,8 @@ def _holds(doc: Any, stored: Any) -> bool:
         return isinstance(doc, dict) and all(
             k in doc and (k == "notes" or _holds(doc[k], v)) for k, v in stored.items()
         )
-    if isinstance(stored, float) and math.isnan(stored):
-        return isinstance(doc, float) and math.isnan(doc)
+    if isinstance(stored, float) and math.isnan(stored):  # written as NaN before, null now
+        return doc is None or (isinstance(doc, float) and math.isnan(doc))
     return doc == stored
 
 

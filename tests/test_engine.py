@@ -97,6 +97,12 @@ def test_a_finished_run_is_analysed_and_its_raw_archives_give_the_same_analysis(
     assert 0.6 < doc["phi0_midplane"]["value"] < doc["phi0_projected"]["value"] < 0.96
     assert first.jackknife and all(v >= 0 for v in first.jackknife.values() if v == v)
     assert doc["h"]["stderr"] >= doc["h"]["stderr_fit"]  # the larger of fit and jackknife
+    first.save(copy)
+
+    def no_nan(word: str) -> None:
+        raise AssertionError(f"analysis.json holds {word}: not strict JSON")
+
+    json.loads((copy / "analysis.json").read_text(), parse_constant=no_nan)
     raw.pack(copy, first.window)
     for name in ("profiles.dat", "grains.dump"):
         (copy / name).unlink()

@@ -292,7 +292,7 @@ class Analysis(FitAccess):
         out["window"] = list(self.window) if self.window else None
         out["n_blocks"], out["n_snapshots"] = self.n_blocks, self.n_snapshots
         out["notes"] = list(self.notes)
-        return json.loads(json.dumps(out, default=_num))
+        return _strict(json.loads(json.dumps(out, default=_num)))
 
 
 def _headline(a: Analysis | CoarseAnalysis) -> dict[str, Any]:
@@ -458,6 +458,18 @@ class CoarseAnalysis(FitAccess):
 def _num(x: Any) -> Any:
     x = float(x)
     return x if math.isfinite(x) else None
+
+
+def _strict(doc: Any) -> Any:
+    """The document with every NaN or infinity as null: analysis.json is strict JSON (a
+    reader other than Python's, jq or a browser, refuses NaN)."""
+    if isinstance(doc, dict):
+        return {k: _strict(v) for k, v in doc.items()}
+    if isinstance(doc, list):
+        return [_strict(v) for v in doc]
+    if isinstance(doc, float) and not math.isfinite(doc):
+        return None
+    return doc
 
 
 def _float(x: Any) -> float:
