@@ -27,8 +27,11 @@ def test_reference_point_has_a_steady_surface_flow_over_exponential_creep(tmp_pa
     assert summary["walls"]["mean_grains_on_wall_lo"] > 50
     assert summary["walls"]["mean_grains_on_wall_hi"] > 50
     doc = analyze_run_dir(tmp_path / "run").to_dict()
-    # Bulk disc fraction 0.84-0.87 at a 1.32 d gap (notes), a free surface near the top.
-    assert 0.83 < doc["phi0"]["value"] < 0.89
+    # The projected disc sum 0.84-0.87 at a 1.32 d gap (notes); the mid-plane section (the
+    # tanh fit's default) is below the covered fraction, which is below the projected sum.
+    assert 0.83 < doc["phi0_projected"]["value"] < 0.89
+    phi0 = [doc[f"phi0_{k}"]["value"] for k in ("midplane", "covered", "projected")]
+    assert 0.7 < phi0[0] < phi0[1] < phi0[2]
     # Creep below the surface flow, lambda of a few d (notes: 2.4 to 3.8 d at 34 degrees).
     assert 1.5 < doc["lambda"]["value"] < 6.0
     lo, hi = doc["creep_window"]
@@ -40,14 +43,16 @@ def test_reference_point_has_a_steady_surface_flow_over_exponential_creep(tmp_pa
 
 
 # ---------------------------------------------------------------- the claims (REPORT.md)
-# One reduced point per claim of validation/REPORT.md: a committed ladder point rerun from
-# its own config.toml (same seed, so the same trajectory up to the averaging window) with a
+# Regression reruns: one reduced point per claim of validation/REPORT.md, a committed
+# ladder point rerun from its own config.toml (the same seed, so the same trajectory up
+# to the averaging window: a test of the tool against its own earlier output, not an
+# independent test of the claim; seed replicas are that, issue 19) with a
 # third of its averaging (5e5 steps instead of 1.5e6), checked against the committed numbers
 # within three combined standard errors (the committed one, the rerun's, and lambda's
 # window systematic where lambda is compared; for lambda_top, which has no window
 # systematic, the spread of lambda over the thirds of the committed window, since the
 # rerun averages over the first third only). About 15-25 minutes of one core each:
-#     python3 dev.py test -m validate -k claim
+#     python3 dev.py test -m validate -k regression
 STORE = Path(__file__).parents[1] / "validation" / "store"
 # A third of the averaging; snapshots every 25 000 steps instead of 50 000, so that the
 # shorter window still holds the 11 snapshots of lambda from displacements (snapshots do
@@ -88,24 +93,25 @@ def _rerun(store: str, theta: float, tmp_path: Path) -> tuple[dict, dict]:
     config = load_config(point / "config.toml", REDUCED)
     summary = engine.run_point(config, tmp_path / "run", quiet=True, reporters=[])
     assert summary["status"] == "done"
-    return analyze_run_dir(tmp_path / "run").to_dict(), committed
+    # the study's definition: the tanh fit on the projected disc sum (REPORT.md)
+    return analyze_run_dir(tmp_path / "run", solid_fraction="projected").to_dict(), committed
 
 
 @pytest.mark.validate
-def test_claims_1_2_3_8_phi_l_nu_velocity_zones_and_mu_of_i_at_40_degrees(tmp_path):
+def test_regression_claims_1_2_3_8_phi_l_nu_velocity_zones_and_mu_of_i_at_40_degrees(tmp_path):
     """Claims 1 (phi0 and three zones in phi), 2 (l_nu), 3 (three zones of V_x) and 8
     (mu(I)) on the 40-degree point of ladder-mu_w0.6."""
     rerun, committed = _rerun("ladder-mu_w0.6", 40.0, tmp_path)
     for name in ("phi0", "l_nu", "h", "h_velocity", "mu_s"):
         _agree(name, rerun, committed)
-    assert 0.85 < rerun["phi0"]["value"] < 0.89  # REPORT: 0.872, above the paper's 0.8
+    assert 0.85 < rerun["phi0"]["value"] < 0.89  # REPORT: 0.872 projected, above 0.8
     lo, hi = rerun["creep_window"]
     assert hi - lo >= 5.0  # a creep zone below the flowing layer, several d deep
     _agree("lambda", rerun, committed, committed["lambda_systematic"])
 
 
 @pytest.mark.validate
-def test_claims_4_5_lambda_and_h_of_a_thick_flow_at_68_degrees(tmp_path):
+def test_regression_claims_4_5_lambda_and_h_of_a_thick_flow_at_68_degrees(tmp_path):
     """Claims 4 (lambda affine in h: the point's lambda and h) and 5 (lambda of several d
     for a thick flow) on the 68-degree point of steep-mu_w1."""
     rerun, committed = _rerun("steep-mu_w1", 68.0, tmp_path)
@@ -118,7 +124,7 @@ def test_claims_4_5_lambda_and_h_of_a_thick_flow_at_68_degrees(tmp_path):
 
 
 @pytest.mark.validate
-def test_claim_6_mu_w_at_equal_h_on_the_64_degree_mu_w_0_6_point(tmp_path):
+def test_regression_claim_6_mu_w_at_equal_h_on_the_64_degree_mu_w_0_6_point(tmp_path):
     """Claim 6 (mu_w and lambda at the same h): the 64-degree mu_w = 0.6 point, whose h
     matches the committed 64-degree mu_w = 1 point within 0.4 d (REPORT)."""
     rerun, committed = _rerun("ladder-mu_w0.6", 64.0, tmp_path)
@@ -137,7 +143,7 @@ def _time_spread(doc: dict) -> float:
 
 
 @pytest.mark.validate
-def test_claim_7_mu_g_0_5_gives_a_longer_creep_than_mu_g_0_3_at_62_degrees(tmp_path):
+def test_regression_claim_7_mu_g_0_5_gives_a_longer_creep_than_mu_g_0_3_at_62_degrees(tmp_path):
     """Claim 7 (a larger mu_g, a larger lambda at the same h): the 62-degree point of
     ladder-mu_g0.5 (mu_w = 1) rerun; its lambda_top (top two decades of creep) is above
     that of the committed mu_g = 0.3 point at 60 degrees (steep-mu_w1), whose flow is at
