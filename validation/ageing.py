@@ -1,0 +1,171 @@
+"""How the creep ages (issue 19, item 3): a point's measurements over successive windows
+from the tilt on.
+
+    python validation/ageing.py [RUN_DIR] [--window 500000] [--out validation/results/ageing]
+
+RUN_DIR: a run directory with its profile blocks and snapshots, live or archived in raw/
+(default: the point of validation/store/ageing). Every window of --window steps from the
+tilt on is analysed as the package analyses an averaging window (the same profiles, fits,
+error rule and time-block jackknife; the tanh fit on the projected disc sum, as the
+validation study): h, h_v, the flow rate (monitor.csv) and lambda in every reading, with
+their errors. Writes ageing.csv (one row per window) and ageing.png/.pdf (each quantity
+against the time since the tilt), and fits lambda(t) in each reading to a logarithm
+lambda = a + b ln(t) and a power law lambda = c t^p (ageing_fits.csv, weighted, under the
+package's error rule), against a constant (chi2/dof of each).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from lammps_heap import rundir
+from lammps_heap.analysis import fits
+from lammps_heap.analysis.measure import (
+    QUANTITIES,
+    block_jackknife,
+    cell_of,
+    phi_column_of,
+    table_fits,
+)
+from lammps_heap.analysis.profiles import build_profiles
+from lammps_heap.analysis.stats import mean_and_error
+from lammps_heap.config import load_config
+from lammps_heap.outputs import read_ave_chunk, read_snapshots
+from lammps_heap.rundir import raw
+
+HERE = Path(__file__).resolve().parent
+READINGS = ("lambda_below_h", "lambda_top", "lambda")
+WORDS = {"lambda_below_h": "below h (the paper's)", "lambda_top": "top two decades",
+         "lambda": "longest run"}  # fmt: skip
+COLUMNS = ("h", "h_velocity", "phi0", *READINGS)
+
+
+def windows(run_dir: Path, width: int, solid_fraction: str = "projected") -> pd.DataFrame:
+    """One row per window of ``width`` steps from the tilt: its steps, its time since the
+    tilt (sqrt(d/g), at the window's middle) and every quantity with its error."""
+    config = load_config(run_dir / rundir.CONFIG)
+    summary = rundir.read_json(run_dir / rundir.SUMMARY) or {}
+    tilt = int((summary.get("steps") or {})["tilt"])
+    dt = config.protocol.timestep
+    monitor = pd.read_csv(run_dir / rundir.MONITOR)
+    cell = cell_of(config)
+    rows = []
+    with raw.raw_files(run_dir) as files:
+        chunks = read_ave_chunk(files[raw.PROFILES])
+        last = int(chunks["step"].max())
+        dump = files[raw.SNAPSHOTS]
+        for lo in range(tilt, last - width + 1, width):
+            window = (lo, lo + width)
+            snaps = read_snapshots(dump, *window) if dump is not None else []
+            profiles = build_profiles(chunks, cell, window, snaps or None)
+            column = phi_column_of(profiles.table, solid_fraction)
+            found = table_fits(profiles.table, column)
+            jack = block_jackknife(chunks, cell, window, snaps, profiles.table, column)
+            row = {"first_step": lo, "last_step": lo + width,
+                   "t": (lo + width / 2 - tilt) * dt, "n_blocks": profiles.n_blocks,
+                   "n_snapshots": profiles.n_snapshots}  # fmt: skip
+            for q in COLUMNS:
+                fit_name, param = QUANTITIES[q]
+                fit = found[fit_name]
+                ok = fit.ok and param in fit.params
+                row[q] = fit[param].value if ok else math.nan
+                err = fit[param].stderr if ok else math.nan
+                row[f"{q}_err"] = float(np.fmax(err, jack.get(q, math.nan))) if ok else math.nan
+                if q in READINGS:
+                    row[f"{q}_lo"], row[f"{q}_hi"] = fit.window or (math.nan, math.nan)
+            inside = (monitor["step"] > window[0]) & (monitor["step"] <= window[1])
+            mean, err = mean_and_error(monitor["flow_rate"][inside].to_numpy()[:, None])
+            row["flow_rate"], row["flow_rate_err"] = float(mean[0]), float(err[0])
+            rows.append(row)
+            print(f"  window ({lo}, {lo + width}]: h {row['h']:.3g}, lambda_below_h "
+                  f"{row['lambda_below_h']:.3g}, lambda_top {row['lambda_top']:.3g}",
+                  file=sys.stderr)  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def time_fits(table: pd.DataFrame) -> pd.DataFrame:
+    """lambda(t) of each reading against a constant, a logarithm a + b ln t and a power
+    law c t^p (a line in ln lambda against ln t), weighted by the windows' errors under
+    the package's error rule."""
+    rows = []
+    for q in (*READINGS, "h"):
+        good = table[np.isfinite(table[q]) & (table[f"{q}_err"] > 0)]
+        if len(good) < 3:
+            continue
+        t, y, e = good["t"].to_numpy(), good[q].to_numpy(), good[f"{q}_err"].to_numpy()
+        w = 1 / e**2
+        mean = float((w * y).sum() / w.sum())
+        chi2_const = float((w * (y - mean) ** 2).sum() / (len(y) - 1))
+        log = fits.fit_line(np.log(t), y, e)
+        power = fits.fit_line(np.log(t), np.log(y), e / y)
+        rows.append({
+            "quantity": q, "n_windows": len(good), "mean": mean, "chi2_constant": chi2_const,
+            "log_a": log["intercept"].value, "log_b": log["slope"].value,
+            "log_b_err": log["slope"].stderr, "chi2_log": log.chi2_reduced,
+            "power_c": math.exp(power["intercept"].value), "power_p": power["slope"].value,
+            "power_p_err": power["slope"].stderr, "chi2_power": power.chi2_reduced,
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def figure(table: pd.DataFrame, out: Path) -> None:
+    fig = Figure(figsize=(11, 8), layout="constrained")
+    FigureCanvasAgg(fig)
+    (a, b), (c, d) = fig.subplots(2, 2)
+    for q, color in zip(READINGS, ("tab:red", "tab:green", "tab:purple"), strict=True):
+        a.errorbar(table["t"], table[q], yerr=table[f"{q}_err"], fmt="o-", ms=3, capsize=2,
+                   color=color, label=f"$\\lambda$ {WORDS[q]}")  # fmt: skip
+    a.set(xscale="log", xlabel=r"time since the tilt / $\sqrt{d/g}$", ylabel=r"$\lambda$ / d")
+    a.legend(fontsize="small", frameon=False)
+    b.errorbar(table["t"], table["h"], yerr=table["h_err"], fmt="o-", ms=3, label="h (tanh)")
+    b.plot(table["t"], table["h_velocity"], "s--", ms=3, label="h_v (velocity)")
+    b.set(xscale="log", xlabel=r"time since the tilt / $\sqrt{d/g}$", ylabel="thickness / d")
+    b.legend(fontsize="small", frameon=False)
+    c.errorbar(table["t"], table["flow_rate"], yerr=table["flow_rate_err"], fmt="o-", ms=3)
+    c.set(xscale="log", xlabel=r"time since the tilt / $\sqrt{d/g}$",
+          ylabel=r"flow rate $\sum m v_x / L$ / $m\sqrt{g/d}$")  # fmt: skip
+    for q, color in zip(READINGS, ("tab:red", "tab:green", "tab:purple"), strict=True):
+        d.plot(table["t"], table[f"{q}_lo"], "v-", ms=3, color=color, label=f"{WORDS[q]}: bottom")
+        d.plot(table["t"], table[f"{q}_hi"], "^--", ms=3, color=color, label="top")
+    d.set(xscale="log", xlabel=r"time since the tilt / $\sqrt{d/g}$",
+          ylabel="the readings' windows: y / d")  # fmt: skip
+    d.legend(fontsize="x-small", frameon=False, ncol=2)
+    for ext in ("png", "pdf"):
+        fig.savefig(out / f"ageing.{ext}", dpi=110)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", nargs="?", type=Path)
+    parser.add_argument("--window", type=int, default=500_000)
+    parser.add_argument("--out", type=Path, default=HERE / "results" / "ageing")
+    args = parser.parse_args(argv)
+    run_dir = args.run_dir
+    if run_dir is None:
+        found = sorted((HERE / "store" / "ageing" / "points").glob("*"))
+        if not found:
+            print("no ageing point in validation/store/ageing: run its sweep", file=sys.stderr)
+            return 2
+        run_dir = found[0]
+    table = windows(run_dir, args.window)
+    args.out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(args.out / "ageing.csv", index=False, float_format="%.6g")
+    forms = time_fits(table)
+    forms.to_csv(args.out / "ageing_fits.csv", index=False, float_format="%.5g")
+    figure(table, args.out)
+    with pd.option_context("display.width", 200, "display.max_columns", 20):
+        print(table[["t", "h", "h_velocity", "flow_rate", *READINGS]].to_string(index=False))
+        print(forms.to_string(index=False))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
