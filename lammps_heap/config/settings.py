@@ -394,9 +394,10 @@ STEADY_MODES = ("detect", "fixed")
 
 
 @dataclass(frozen=True)
-class Steady:
-    """How ``lammps-heap run`` decides that the flow is steady (a deck run by ``lmp -in``
-    always uses the fixed protocol: transient_steps, then average_steps).
+class SteadySettings:
+    """The ``[steady]`` table: how ``lammps-heap run`` decides that the flow is steady (a
+    deck run by ``lmp -in`` always uses the fixed protocol: transient_steps, then
+    average_steps).
 
     mode: ``detect`` (watch the flow and start averaging where it is stationary:
         equilibration detection on the monitored series, lammps_heap.engine.steady) or
@@ -535,7 +536,7 @@ class SimulationConfig:
     geometry: Geometry = field(default_factory=Geometry)
     protocol: Protocol = field(default_factory=Protocol)
     output: Output = field(default_factory=Output)
-    steady: Steady = field(default_factory=Steady)
+    steady: SteadySettings = field(default_factory=SteadySettings)
 
     def __post_init__(self) -> None:
         self._fill_derived_defaults()
@@ -688,7 +689,7 @@ SECTIONS: dict[str, type] = {
     "geometry": Geometry,
     "protocol": Protocol,
     "output": Output,
-    "steady": Steady,
+    "steady": SteadySettings,
 }
 # Keys accepted in a file but resolved away before the dataclasses are built.
 ALTERNATIVE_KEYS = {("grains", "pile_height")}
@@ -807,7 +808,7 @@ def config_from_dict(data: dict[str, Any], overrides: Overrides = ()) -> Simulat
         geometry=Geometry(**typed["geometry"]),
         protocol=Protocol(**typed["protocol"]),
         output=Output(**typed["output"]),
-        steady=Steady(**typed["steady"]),
+        steady=SteadySettings(**typed["steady"]),
     )
 
 

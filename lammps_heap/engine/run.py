@@ -36,7 +36,7 @@ from lammps_heap.config import SimulationConfig, load_config, to_toml
 from lammps_heap.deck import environment, render_deck, split_stages
 from lammps_heap.engine.bed import BedCoverage, bed_coverage
 from lammps_heap.engine.reporters import Reporter, RunLog, default_reporters
-from lammps_heap.engine.steady import MONITORED, SteadyState, detect_steady
+from lammps_heap.engine.steady import MONITORED, SteadyDetection, detect_steady
 from lammps_heap.errors import ConfigError, RunDirError, RunError
 from lammps_heap.rundir import Progress, RunSummary
 from lammps_heap.session import Lammps, is_lammps_error, lammps_error
@@ -465,7 +465,7 @@ class HeapRun:
             self.progress.outcome = "arrested"
         return True
 
-    def _record_verdict(self, verdict: SteadyState) -> None:
+    def _record_verdict(self, verdict: SteadyDetection) -> None:
         pr = self.config.protocol
         start = verdict.start_step or self.progress.step
         self.progress.window_start = pr.block_steps * math.ceil(start / pr.block_steps)

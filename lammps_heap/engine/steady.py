@@ -67,8 +67,9 @@ def equilibration(name: str, values: np.ndarray) -> SeriesEquilibration:
 
 
 @dataclass(frozen=True)
-class SteadyState:
-    """The verdict on a flow's time series.
+class SteadyDetection:
+    """What :func:`detect_steady` found in a flow's time series: the verdict and each
+    series' equilibration (written as steady.json and summary.json's ``steady``).
 
     status: ``steady``, ``arrested`` (the grains have stopped) or ``not_yet``.
     start_step: first step of the stationary part (the latest t0 over the series, and not
@@ -102,7 +103,7 @@ def detect_steady(
     arrested_speed: float,
     arrested_drift: float | None = None,
     length: float | None = None,
-) -> SteadyState:
+) -> SteadyDetection:
     """Decide whether the monitored series (sampled at ``steps``) are stationary.
 
     Each series gets its own t0; the flow is steady when each has N_eff >=
@@ -117,7 +118,7 @@ def detect_steady(
     steps = np.asarray(steps)
     ke = np.asarray(series["ke_mobile"], dtype=float)
     if len(steps) < 3:
-        return SteadyState("not_yet", None, math.nan, "too few samples")
+        return SteadyDetection("not_yet", None, math.nan, "too few samples")
     # Arrested: the last min_effective_samples samples are all below arrested_speed. A
     # stopped pile's kinetic energy keeps decaying, so it never looks stationary.
     last = max(3, math.ceil(min_effective_samples))
@@ -127,7 +128,7 @@ def detect_steady(
             f"arrested: rms speed below {arrested_speed:g} sqrt(gd) in the last {last} "
             f"samples (at most {recent.max():.3g})"
         )
-        return SteadyState("arrested", int(steps[-last]), float(recent[-1]), reason)
+        return SteadyDetection("arrested", int(steps[-last]), float(recent[-1]), reason)
     if arrested_drift is not None and length is not None and len(ke) >= last:
         flow = np.asarray(series["flow_rate"], dtype=float)[-last:]
         drift = float(abs(flow.mean()) * length / mobile_mass)
@@ -137,7 +138,7 @@ def detect_steady(
                 f"in the last {last} samples (rms speed {recent[-1]:.3g}: grains rock, nothing "
                 "flows)"
             )
-            return SteadyState("arrested", int(steps[-last]), float(recent[-1]), reason)
+            return SteadyDetection("arrested", int(steps[-last]), float(recent[-1]), reason)
     results = tuple(equilibration(name, series[name]) for name in MONITORED)
     weak = [r for r in results if r.n_effective < min_effective_samples]
     drifting = [r for r in results if abs(r.drift_z) > MAX_DRIFT_Z]
@@ -148,16 +149,16 @@ def detect_steady(
     if weak:
         names = ", ".join(f"{r.name} (N_eff = {r.n_effective:.1f})" for r in weak)
         reason = f"not stationary yet: {names} < {min_effective_samples:g}"
-        return SteadyState("not_yet", None, rms, reason, results)
+        return SteadyDetection("not_yet", None, rms, reason, results)
     if drifting:
         names = ", ".join(f"{r.name} (drift {r.drift_z:+.1f} sigma)" for r in drifting)
-        return SteadyState("not_yet", None, rms, f"still drifting: {names}", results)
+        return SteadyDetection("not_yet", None, rms, f"still drifting: {names}", results)
     if tail.sum() < min_effective_samples:
         reason = f"only {int(tail.sum())} samples after step {start_step}"
-        return SteadyState("not_yet", None, rms, reason, results)
+        return SteadyDetection("not_yet", None, rms, reason, results)
     reason = (
         f"stationary from step {start_step}: "
         + ", ".join(f"{r.name} N_eff = {r.n_effective:.0f}" for r in results)
         + f"; rms speed {rms:.3g} sqrt(gd)"
     )
-    return SteadyState("steady", start_step, rms, reason, results)
+    return SteadyDetection("steady", start_step, rms, reason, results)

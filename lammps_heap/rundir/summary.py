@@ -60,9 +60,10 @@ class Timings:
 
 
 @dataclass(frozen=True)
-class Steady:
-    """The steady-state verdict: ``steady`` (start_step where the stationary part
-    begins), ``arrested`` or ``not_yet``; rms_speed in sqrt(gd)."""
+class SteadyVerdict:
+    """The steady-state verdict as summary.json records it (its ``steady`` section):
+    ``steady`` (start_step where the stationary part begins), ``arrested`` or
+    ``not_yet``; rms_speed in sqrt(gd)."""
 
     status: str
     start_step: int | None
@@ -91,7 +92,7 @@ class RunSummary(Mapping[str, Any]):
     lammps_version: str = ""
     steps: Steps | None = None
     timings: Timings | None = None
-    steady: Steady | None = None
+    steady: SteadyVerdict | None = None
     bed: dict[str, Any] | None = None
     walls: dict[str, float] | None = None
     outputs: dict[str, Path] = field(default_factory=dict)
@@ -187,12 +188,12 @@ def _timings(doc: Any) -> Timings | None:
     return Timings(float(doc.get("wall_time_s", 0.0)), float(doc.get("steps_per_s", 0.0)), stages)
 
 
-def _steady(doc: Any) -> Steady | None:
+def _steady(doc: Any) -> SteadyVerdict | None:
     if not isinstance(doc, dict) or "status" not in doc:
         return None
     start = doc.get("start_step")
     rms = doc.get("rms_speed")
-    return Steady(
+    return SteadyVerdict(
         status=str(doc["status"]),
         start_step=None if start is None else int(start),
         rms_speed=math.nan if rms is None else float(rms),
