@@ -94,7 +94,6 @@ def save(name: str, data: dict) -> Path:
 # ------------------------------------------------------------------ kernels
 def dense_state(mass_model: str) -> Path:
     """The final restart of a dense flowing heap of this mass model (made if missing)."""
-    from lammps_heap import engine
     from lammps_heap.config import load_config
 
     run_dir = WORK / f"state-{mass_model}"
@@ -103,7 +102,7 @@ def dense_state(mass_model: str) -> Path:
         return restart
     print(f"making the dense flowing state for {mass_model} in {run_dir} (a few minutes)")
     config = load_config(None, [*STATE_SETTINGS, f"material.mass_model={mass_model}"])
-    summary = engine.run_point(config, run_dir, force=True, quiet=True, reporters=[])
+    summary = lammps_heap.run_point(config, run_dir, force=True, verbose=False, figures=False)
     if summary["status"] != "done":
         raise SystemExit(f"state run ended {summary['status']}: {summary['message']}")
     return restart
@@ -320,7 +319,6 @@ def bench_analysis() -> dict:
     # the state run has no snapshots; make a short one with snapshots for the reader
     snap_dir = WORK / "analysis-run"
     if not (snap_dir / "grains.dump").exists():
-        from lammps_heap import engine
         from lammps_heap.config import load_config
 
         config = load_config(None, ["grains.count=1000", "protocol.settle_steps=100000",
@@ -328,7 +326,7 @@ def bench_analysis() -> dict:
                                     "protocol.average_steps=200000", "protocol.restart_every=0",
                                     "steady.mode=fixed", "steady.max_transient_steps=50000",
                                     "output.dump_every=5000"])  # fmt: skip
-        engine.run_point(config, snap_dir, force=True, quiet=True, reporters=[])
+        lammps_heap.run_point(config, snap_dir, force=True, verbose=False, figures=False)
     t0 = time.perf_counter()
     result = analysis.analyze_run_dir(snap_dir)
     analyse_s = time.perf_counter() - t0
@@ -361,8 +359,6 @@ def bench_coarse_grain(run_dir: Path | None, width: float) -> dict:
     if run_dir is None:
         run_dir = WORK / "cg-run"
         if not (run_dir / "contacts.dump").exists():
-            from lammps_heap import engine
-
             settings = [
                 "grains.count=1000", "protocol.settle_steps=100000",
                 "protocol.transient_steps=50000", "protocol.average_steps=200000",
@@ -370,7 +366,7 @@ def bench_coarse_grain(run_dir: Path | None, width: float) -> dict:
                 "output.contacts=true",
             ]  # fmt: skip
             config = load_config(None, settings)
-            engine.run_point(config, run_dir, force=True, quiet=True, reporters=[])
+            lammps_heap.run_point(config, run_dir, force=True, verbose=False, figures=False)
     config = load_config(run_dir / "config.toml")
     analysis = measure.analyze_run_dir(run_dir)
     window = analysis.window

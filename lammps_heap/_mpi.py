@@ -1,9 +1,12 @@
-"""Make the PyPI ``lammps`` wheel loadable without LD_LIBRARY_PATH.
+"""MPI from the wheels: ``libmpi`` loaded into this process, and ``mpiexec`` for the ranks
+of ``run --ranks N``.
 
-The wheel's ``liblammps`` needs ``libmpi.so.12`` from the ``mpich`` wheel, which lands in
-``<prefix>/lib`` where the library's rpath does not look (see
+The ``lammps`` wheel's ``liblammps`` needs ``libmpi.so.12`` from the ``mpich`` wheel,
+which lands in ``<prefix>/lib`` where the library's rpath does not look (see
 shared/notes/lammps-granular.md, Install). Loading it once with RTLD_GLOBAL lets the
-dynamic linker resolve it for ``liblammps``.
+dynamic linker resolve it for ``liblammps`` (:func:`preload_mpi`, at package import: this
+module imports nothing else until a run needs ranks). Child ranks get that directory on
+LD_LIBRARY_PATH instead (:func:`mpiexec_command`).
 """
 
 from __future__ import annotations
@@ -42,3 +45,52 @@ def lib_dir() -> str | None:
         if os.path.exists(os.path.join(directory, _LIBMPI)):
             return directory
     return None
+
+
+# ------------------------------------------------------------------ launching ranks
+def mpiexec_command(ranks: int, argv: list[str]) -> tuple[list[str], dict[str, str]]:
+    """The mpiexec command line (from the mpich wheel, beside this Python) and the
+    environment (libmpi on LD_LIBRARY_PATH) that run ``python -m lammps_heap ARGV`` on
+    ``ranks`` MPI ranks."""
+    import shutil
+
+    from lammps_heap.errors import ConfigError
+
+    here = str(os.path.dirname(sys.executable))
+    mpiexec = shutil.which("mpiexec", path=here) or shutil.which("mpiexec")
+    if mpiexec is None:
+        raise ConfigError("{ranks|--ranks}", ranks, "needs mpiexec (pip install 'lammps[mpi]')")
+    env = dict(os.environ)
+    libs = lib_dir()
+    if libs:
+        env["LD_LIBRARY_PATH"] = os.pathsep.join(filter(None, [libs, env.get("LD_LIBRARY_PATH")]))
+    return [mpiexec, "-n", str(ranks), sys.executable, "-m", "lammps_heap", *argv], env
+
+
+def run_ranks(command: list[str], env: dict[str, str]) -> int:
+    """Run mpiexec until its ranks end; returns its exit status.
+
+    SIGINT and SIGTERM here are passed on to mpiexec, which passes them to every rank
+    (each checkpoints and stops at the next block); mpiexec gets SIGTERM if this
+    process dies (:func:`lammps_heap._children.die_with_parent`), so no rank outlives it.
+    """
+    import signal
+    import subprocess
+    import threading
+
+    from lammps_heap._children import die_with_parent
+
+    proc = subprocess.Popen(command, env=env, preexec_fn=die_with_parent(signal.SIGTERM))
+
+    def forward(signum: int, frame: object) -> None:
+        if proc.poll() is None:
+            proc.send_signal(signum)
+
+    main = threading.current_thread() is threading.main_thread()
+    signals = (signal.SIGINT, signal.SIGTERM) if main else ()
+    previous = {s: signal.signal(s, forward) for s in signals}
+    try:
+        return proc.wait()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)

@@ -29,6 +29,7 @@ from pathlib import Path
 import pandas as pd
 
 from lammps_heap import engine, rundir
+from lammps_heap._mpi import mpiexec_command, run_ranks
 from lammps_heap.analysis import (
     Analysis,
     Kernel,
@@ -39,7 +40,8 @@ from lammps_heap.analysis import (
 from lammps_heap.analysis.measure import SOLID_FRACTION, SOLID_FRACTIONS
 from lammps_heap.config import Overrides, SimulationConfig, load_config
 from lammps_heap.deck import explain, render_deck, write_deck
-from lammps_heap.errors import ConfigError, LammpsHeapError
+from lammps_heap.engine.reporters import default_reporters
+from lammps_heap.errors import ConfigError, LammpsHeapError, RunDirError, RunError
 from lammps_heap.plots import (
     ProfileSeries,
     RunFigures,
@@ -126,23 +128,45 @@ def run_point(
     the run's pictures into ``run_dir`` when it ends (:func:`plot_run`).
 
     The run directory is locked for the whole run, pictures included: one writer per run
-    directory.
+    directory (a second gets :class:`~lammps_heap.errors.RunInProgress`). This is the one
+    way into a run: ``lammps-heap run`` and a sweep's point processes call it too.
     """
+    if ranks < 1:
+        raise ConfigError("{ranks|--ranks}", ranks, "must be >= 1")
     if not isinstance(config, SimulationConfig) and not resume:
         config = load_config(config, overrides)
     elif overrides and isinstance(config, SimulationConfig):
         raise ConfigError("overrides", overrides, "apply them with load_config(path, overrides)")
     with rundir.locked(run_dir, create=not resume):
-        summary = engine.run.execute_point(
-            config if isinstance(config, SimulationConfig) else None, run_dir,
-            resume=resume, force=force, ranks=ranks, verbose=verbose,
-        )  # fmt: skip
+        given = config if isinstance(config, SimulationConfig) else None
+        planned, path, resuming = rundir.plan_run(given, run_dir, resume=resume, force=force)
+        if ranks == 1:
+            reporters = default_reporters(path, verbose)
+            summary = engine.HeapRun(planned, path, reporters).execute(resume=resuming)
+        else:
+            summary = _run_on_ranks(path, ranks, resuming, verbose)
         if figures and summary.status in DRAWN:
             try:
                 plot_run(summary.run_dir)
             except Exception as exc:  # a picture is never worth a run
                 logger.warning("%s: figures not drawn: %s", summary.run_dir, exc)
     return summary
+
+
+def _run_on_ranks(path: Path, ranks: int, resuming: bool, verbose: bool | None) -> RunSummary:
+    """The prepared run directory run by ``ranks`` MPI processes of ``lammps-heap run
+    --execute`` (each a :class:`~lammps_heap.engine.HeapRun`; rank 0 writes the files);
+    the caller holds the lock."""
+    argv = ["run", "--execute", str(path), "--mode", "resume" if resuming else "fresh"]
+    argv += ["--quiet"] if verbose is False else []
+    command, env = mpiexec_command(ranks, argv)
+    code = run_ranks(command, env)
+    try:
+        return RunSummary.load(path)
+    except RunDirError:
+        raise RunError(
+            f"mpiexec exited with status {code} and no summary", run_dir=str(path)
+        ) from None
 
 
 def analyze(

@@ -137,6 +137,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _execute_rank(args: argparse.Namespace) -> int:
+    """One MPI rank of ``run --ranks N`` (lammps_heap.api.run_point started it, holds the
+    lock and prepared the directory): the engine on this rank, nothing else."""
     from lammps_heap import engine, rundir
     from lammps_heap.config import load_config
     from lammps_heap.engine.reporters import default_reporters

@@ -9,7 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from lammps_heap import cli, engine
+import lammps_heap as lh
+from lammps_heap import cli
 from lammps_heap.analysis import analyze_table, fits
 from lammps_heap.analysis.profiles import disc_fraction_snapshots
 from lammps_heap.config import load_config
@@ -22,7 +23,7 @@ from .conftest import TINY, Y_CREEP_TOP, two_exponential_creep
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("analysis") / "run"
     config = load_config(TINY, ["steady.mode=fixed", "protocol.average_steps=40000"])
-    summary = engine.run_point(config, out, quiet=True, reporters=[])
+    summary = lh.run_point(config, out, verbose=False, figures=False)
     assert summary["status"] == "done"
     return config, out
 

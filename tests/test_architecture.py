@@ -18,8 +18,10 @@ ARCHITECTURE = ROOT / "docs" / "architecture.md"
 BEGIN, END = "<!-- import graph: begin -->", "<!-- import graph: end -->"
 
 # Lower layers first; a module may import only from its own component or a lower layer.
+# The first FOUNDATIONS layers are the foundations: everything may use them.
 LAYERS = (
-    ("errors", "_mpi", "_version"),
+    ("errors", "_version", "_children"),
+    ("_mpi",),  # MPI launching uses _children's parent-death signal
     ("config", "outputs"),
     ("deck", "session"),
     ("rundir",),
@@ -32,6 +34,7 @@ LAYERS = (
     ("__main__",),
 )
 LAYER = {component: k for k, names in enumerate(LAYERS) for component in names}
+FOUNDATIONS = 2
 
 
 def module_name(path: Path) -> str:
@@ -120,18 +123,18 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 def mermaid() -> str:
     """The component graph as a Mermaid flowchart, layer by layer (top: the entry points).
-    Imports of the bottom layer (errors, _mpi, _version: everything may use them) are left
-    out of the picture, not out of the checks."""
+    Imports of the foundations (errors, _version, _children, _mpi: everything may use
+    them) are left out of the picture, not out of the checks."""
     graph = {
-        source: {t for t in targets if LAYER[t] > 0}
+        source: {t for t in targets if LAYER[t] >= FOUNDATIONS}
         for source, targets in component_graph().items()
-        if LAYER[source] > 0
+        if LAYER[source] >= FOUNDATIONS
     }
     lines = ["```mermaid", "flowchart TD"]
-    for k in reversed(range(1, len(LAYERS))):
+    for k in reversed(range(FOUNDATIONS, len(LAYERS))):
         names = [n for n in LAYERS[k] if n in graph]
         if names:
-            lines.append(f'    subgraph layer{k} [" "]')
+            lines.append(f'    subgraph layer{k - FOUNDATIONS + 1} [" "]')
             lines += [f"        {n.strip('_') or n}[{n}]" for n in names]
             lines.append("    end")
     for source in sorted(graph, key=lambda c: (-LAYER[c], c)):

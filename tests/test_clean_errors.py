@@ -118,12 +118,12 @@ def bad(tmp_path_factory) -> dict[str, Path]:
     # it with the damage a resume must refuse.
     config = load_config(TINY)
     prepared = root / "prepared"
-    engine.prepare_run_dir(config, prepared, force=False)
+    rundir.prepare_run_dir(config, prepared, force=False)
     paths["prepared"] = prepared
 
     def damaged(name: str) -> Path:
         path = root / name
-        engine.prepare_run_dir(config, path, force=False)
+        rundir.prepare_run_dir(config, path, force=False)
         (path / "checkpoint.20000.restart").write_bytes(b"x" * 100)
         paths[name] = path
         return path
@@ -141,7 +141,7 @@ def bad(tmp_path_factory) -> dict[str, Path]:
     (finished / "state.json").write_text('{"checkpo')
     (finished / "run.log").write_text("2026-01-01 00:00:00 status done: finished\n")
     done = root / "done"
-    engine.prepare_run_dir(config, done, force=False)
+    rundir.prepare_run_dir(config, done, force=False)
     (done / "summary.json").write_text(json.dumps({"status": "done"}))
     paths["done"] = done
     # A sweep directory whose stored tables are damaged.

@@ -74,7 +74,7 @@ def test_dumped_contact_forces_sum_to_each_grains_total_force(contact_run):
 @pytest.fixture(scope="module")
 def contact_run_dir(tmp_path_factory):
     """A tiny run directory made by the engine with per-contact output."""
-    from lammps_heap import engine
+    import lammps_heap as lh
 
     out = tmp_path_factory.mktemp("cg") / "run"
     config = load_config(
@@ -82,7 +82,7 @@ def contact_run_dir(tmp_path_factory):
         ["steady.mode=fixed", "protocol.average_steps=40000", "output.contacts=true",
          "output.dump_every=4000"],
     )  # fmt: skip
-    summary = engine.run_point(config, out, quiet=True, reporters=[])
+    summary = lh.run_point(config, out, verbose=False, figures=False)
     assert summary["status"] == "done"
     return out
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from lammps_heap import cli
+from lammps_heap import cli, rundir
 from lammps_heap.config import load_config
 from lammps_heap.deck import (
     STAGES,
@@ -148,6 +148,41 @@ def test_default_deck_matches_golden_file():
     assert deck == GOLDEN.read_text(), (
         "the default deck changed; if on purpose, rerun with LAMMPS_HEAP_UPDATE_GOLDEN=1"
     )
+
+
+def _files_written(deck: str) -> set[str]:
+    """The files a deck's commands write: fix ave/* ... file NAME, dump ID GROUP STYLE N
+    NAME, restart N A B, write_restart NAME, write_dump GROUP STYLE NAME."""
+    names = set()
+    for line in deck.splitlines():
+        words = line.split()
+        if not words or words[0].startswith("#"):
+            continue
+        if words[0] == "fix" and "file" in words:
+            names.add(words[words.index("file") + 1])
+        elif words[0] == "dump":
+            names.add(words[5])
+        elif words[0] == "restart":
+            names.update(words[2:])
+        elif words[0] == "write_restart":
+            names.add(words[1])
+        elif words[0] == "write_dump":
+            names.add(words[3])
+    return names
+
+
+def test_the_templates_write_the_files_rundir_names():
+    # rundir/files.py names LAMMPS's files; the templates (the only LAMMPS text) name them
+    # too: the same set, every output switched on.
+    config = load_config(None, {"output.contacts": True, "protocol.restart_every": 500_000})
+    assert _files_written(render_deck(config)) == {
+        rundir.SERIES, rundir.PROFILES, rundir.SNAPSHOTS, rundir.CONTACTS,
+        rundir.FINAL_RESTART, rundir.FINAL_DUMP, *rundir.HAND_RESTARTS,
+    }  # fmt: skip
+    text = (Path(__file__).parents[1] / "templates" / "engine.lmp.j2").read_text()
+    assert f"log             {rundir.LAMMPS_LOG}" in text
+    assert f"write_restart   {rundir.checkpoint_name('{{ step }}')}.tmp" in text
+    assert f"read_restart    {rundir.checkpoint_name('{{ step }}')}" in text
 
 
 def test_explain_prints_contact_table(capsys):

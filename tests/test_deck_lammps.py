@@ -22,7 +22,10 @@ pytestmark = pytest.mark.lammps
 
 @pytest.fixture(scope="module", params=["equal_mass", "constant_density"])
 def tiny_run(request, tmp_path_factory):
-    config = load_config(TINY, [f"material.mass_model={request.param}"])
+    # restart_every on: a hand run's only restarts are the deck's own (restart.a/b.lmp)
+    config = load_config(
+        TINY, [f"material.mass_model={request.param}", "protocol.restart_every=10000"]
+    )
     workdir = tmp_path_factory.mktemp(request.param)
     deck = write_deck(config, workdir / "deck.lmp")
     result = run_lmp(deck, workdir)
@@ -41,6 +44,8 @@ def test_deck_runs_to_the_end(tiny_run):
         "final.dump",
         "final.restart",
         "log.lammps",
+        "restart.a.lmp",
+        "restart.b.lmp",
     ):
         assert (workdir / name).stat().st_size > 0, name
 

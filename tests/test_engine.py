@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import lammps_heap as lh
 from lammps_heap import cli, engine, rundir
 from lammps_heap.config import load_config
 from lammps_heap.outputs import read_ave_time, split_blocks
@@ -58,6 +59,10 @@ def test_complete_run_leaves_every_file(straight):
         "final_restart",
     ):
         assert (straight / summary["outputs"][key]).stat().st_size > 0, key
+    # restart_every = 20000: the engine's checkpoints, not the deck's restart files (each
+    # restart is written once; a hand run writes restart.a/b.lmp, test_deck_lammps.py)
+    assert len(list(straight.glob("checkpoint.*.restart"))) == rundir.CHECKPOINTS_KEPT
+    assert not [n for n in rundir.HAND_RESTARTS if (straight / n).exists()]
     assert summary["steps"]["averaging_window"] == [200_000, 300_000]
     assert summary["steps"]["final"] == 300_000
     assert summary["timings"]["steps_per_s"] > 0
@@ -218,7 +223,7 @@ def test_a_pile_still_moving_after_the_settle_fails_instead_of_being_tilted(stra
 
 def test_broken_deck_fails_cleanly_in_process(tmp_path):
     config = load_config(TINY)
-    engine.prepare_run_dir(config, tmp_path, force=False)
+    rundir.prepare_run_dir(config, tmp_path, force=False)
     deck = (tmp_path / "deck.lmp").read_text()
     # whatever the kernel (pair_style granular, or hybrid gran/hooke/history)
     broken = re.sub(r"^pair_style\s+\S+", "pair_style no_such_style", deck, count=1, flags=re.M)
@@ -370,7 +375,7 @@ def test_averaging_stops_once_phi0_h_and_lambda_reach_the_target_precision(tmp_p
     settings = ["steady.mode=fixed", "protocol.average_steps=60000",
                 "steady.min_average_steps=20000"]  # fmt: skip
     strict = load_config(RESUME, [*settings, "steady.target_rel_error=0.05"])
-    summary = engine.run_point(strict, tmp_path / "strict", quiet=True)
+    summary = lh.run_point(strict, tmp_path / "strict", verbose=False, figures=False)
     assert summary["steps"]["averaging_window"] == [200_000, 260_000]
     assert not summary["steps"]["stopped_at_target_precision"]
     log = (tmp_path / "strict" / "run.log").read_text()
@@ -383,7 +388,7 @@ def test_averaging_stops_once_phi0_h_and_lambda_reach_the_target_precision(tmp_p
         return dict.fromkeys(analysis.PRECISION_QUANTITIES, 0.01)
 
     monkeypatch.setattr(analysis, "precision", met)
-    summary = engine.run_point(strict, tmp_path / "loose", quiet=True)
+    summary = lh.run_point(strict, tmp_path / "loose", verbose=False, figures=False)
     assert seen == [(200_000, 220_000)]
     assert summary["steps"]["averaging_window"] == [200_000, 220_000]
     assert summary["steps"]["stopped_at_target_precision"]

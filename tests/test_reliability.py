@@ -372,7 +372,7 @@ def test_a_bed_that_takes_every_grain_fails_the_run_instead_of_reporting_a_flow(
 
     config = load_config(TINY)
     object.__setattr__(config.protocol, "bed_tolerance", 100.0)  # past the validation
-    engine.prepare_run_dir(config, tmp_path, force=False)
+    rundir.prepare_run_dir(config, tmp_path, force=False)
     summary = engine.HeapRun(config, tmp_path).execute()
     assert summary["status"] == "failed"
     assert "the bed took all 80 grains" in summary["message"]

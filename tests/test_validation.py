@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from lammps_heap import engine
+import lammps_heap as lh
 from lammps_heap.analysis import analyze_run_dir
 from lammps_heap.config import load_config
 
@@ -22,7 +22,7 @@ CONFIG = Path(__file__).parents[1] / "validation" / "reference-34deg.toml"
 
 @pytest.mark.validate
 def test_reference_point_has_a_steady_surface_flow_over_exponential_creep(tmp_path):
-    summary = engine.run_point(load_config(CONFIG), tmp_path / "run", quiet=True, reporters=[])
+    summary = lh.run_point(load_config(CONFIG), tmp_path / "run", verbose=False, figures=False)
     assert summary["status"] == "done"
     assert summary["walls"]["mean_grains_on_wall_lo"] > 50
     assert summary["walls"]["mean_grains_on_wall_hi"] > 50
@@ -86,7 +86,7 @@ def _rerun(store: str, theta: float, tmp_path: Path) -> tuple[dict, dict]:
     point = _committed(store, theta)
     committed = json.loads((point / "analysis.json").read_text())
     config = load_config(point / "config.toml", REDUCED)
-    summary = engine.run_point(config, tmp_path / "run", quiet=True, reporters=[])
+    summary = lh.run_point(config, tmp_path / "run", verbose=False, figures=False)
     assert summary["status"] == "done"
     return analyze_run_dir(tmp_path / "run").to_dict(), committed
 

@@ -44,8 +44,8 @@ from lammps_heap.config import SimulationConfig, contact, load_config
 from lammps_heap.errors import AnalysisError
 from lammps_heap.outputs import read_ave_chunk, read_contacts, read_snapshots
 from lammps_heap.rundir import raw
+from lammps_heap.rundir.files import CONTACTS as CONTACTS_DUMP
 
-CONTACTS_DUMP = "contacts.dump"
 # The 2D solid fraction the tanh fit (h, phi0) uses, of those measured from snapshots
 # (lammps_heap.analysis.profiles, module doc). Default: the mid-plane section, the one
 # nearest the paper's phi0 ~ 0.8 (64 deg, mu_w 0.6, 2670 grains: projected 0.873, covered

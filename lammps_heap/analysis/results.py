@@ -23,10 +23,8 @@ from lammps_heap.analysis import fits
 from lammps_heap.analysis.coarse_grain import Kernel
 from lammps_heap.analysis.profiles import MomentumBalance
 from lammps_heap.errors import AnalysisError, RunDirError
+from lammps_heap.rundir.files import ANALYSIS, PROFILES_CG_CSV, PROFILES_CSV
 
-ANALYSIS = "analysis.json"
-PROFILES_CSV = "profiles.csv"
-PROFILES_CG_CSV = "profiles_cg.csv"  # the coarse-grained profiles (analyze --coarse-grain)
 # The version of analysis.json's layout and meaning. 2 (2026-12-17): fit errors widened by
 # the scatter rule (lammps_heap.analysis.fits), errors that include the time-block
 # jackknife, lambda_below_h, a window systematic per reading, the tanh fit without the

@@ -270,7 +270,8 @@ class Protocol:
         block_steps / sample_every samples); the averaging window is a whole number of
         blocks, which give the error bars.
     thermo_every: steps between thermo lines, time-series samples and the engine's checks.
-    restart_every: steps between checkpoints (0: none but at the end).
+    restart_every: steps between checkpoints (0: none but at the end): the engine's
+        checkpoint.STEP.restart, or the deck's restart.a/b.lmp under a stock lmp -in.
     pretilt_theta, pretilt_steps: preparation from a flowing state: after the glue, tilt
         to pretilt_theta degrees for pretilt_steps (a multiple of block_steps), then to
         theta (stage ``pretilt``; 0 steps: tilted from rest, the paper's protocol).

@@ -11,7 +11,6 @@ a widget (``tqdm.auto``).
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -113,12 +112,11 @@ class RunLog(Reporter):
 
     def __init__(self, run_dir: Path) -> None:
         # absolute: the engine works inside the run directory
-        self.path = Path(run_dir).resolve() / rundir.RUN_LOG
+        self.run_dir = Path(run_dir).resolve()
+        self.path = self.run_dir / rundir.RUN_LOG
 
     def _write(self, text: str) -> None:
-        stamp = time.strftime("%Y-%m-%d %H:%M:%S")
-        with open(self.path, "a") as handle:
-            handle.write(f"{stamp} {text}\n")
+        rundir.append_run_log(self.run_dir, text)
 
     def stage_started(self, stage: str, step: int, target: int, timestep: float) -> None:
         self._write(f"stage {stage}: from step {step}, at most to {target}")

@@ -1,4 +1,4 @@
-"""Run one parameter point through the ``lammps`` Python module, stage by stage.
+"""Drive LAMMPS through one parameter point, stage by stage (:class:`HeapRun`).
 
 The engine runs the very deck that ``lammps-heap deck`` writes (deck.lmp in the run
 directory): it feeds each stage's commands to LAMMPS and runs each ``run N`` in chunks of
@@ -11,16 +11,17 @@ Resuming reads the newest checkpoint that matches its record (rundir.inspect: a 
 one is set aside, never deleted), replays the definitions of the stages already run
 (fixes, computes, variables, pair and neighbour settings; not the commands that change
 the state: create_atoms, set, velocity, group, run), and goes on from there.
+
+What is about the run directory rather than about LAMMPS (preparing it, planning a
+resume, checkpoint records, the summary) is lammps_heap.rundir's; the one way into a run,
+lock and MPI ranks included, is :func:`lammps_heap.run_point`.
 """
 
 from __future__ import annotations
 
-import logging
 import math
 import os
-import shutil
 import signal
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -31,28 +32,28 @@ from typing import Any
 import numpy as np
 
 from lammps_heap import rundir
-from lammps_heap._version import __version__
-from lammps_heap.config import SimulationConfig, load_config, to_toml
-from lammps_heap.deck import environment, render_deck, split_stages
+from lammps_heap.config import SimulationConfig
+from lammps_heap.deck import environment, split_stages
 from lammps_heap.engine.bed import BedCoverage, bed_coverage
-from lammps_heap.engine.reporters import Reporter, RunLog, default_reporters
+from lammps_heap.engine.reporters import Reporter
 from lammps_heap.engine.steady import MONITORED, SteadyDetection, detect_steady
-from lammps_heap.errors import ConfigError, RunDirError, RunError
+from lammps_heap.errors import RunDirError, RunError
 from lammps_heap.rundir import Progress, RunSummary
 from lammps_heap.session import Lammps, is_lammps_error, lammps_error
-
-logger = logging.getLogger(__name__)
 
 # Commands that define rather than change the state: replayed after read_restart.
 REPLAY_COMMANDS = frozenset(
     {
         "pair_style", "pair_coeff", "neighbor", "neigh_modify", "comm_modify", "fix",
         "unfix", "compute", "uncompute", "variable", "thermo_style", "thermo_modify",
-        "thermo", "timestep", "dump", "dump_modify", "undump", "restart", "fix_modify",
-        "compute_modify",
+        "thermo", "timestep", "dump", "dump_modify", "undump", "fix_modify", "compute_modify",
     }
 )  # fmt: skip
-CHECKPOINTS_KEPT = 2
+# Commands of the deck for a hand run (lmp -in) that the engine does its own way and skips:
+# the deck's periodic restart files (restart.a.lmp, restart.b.lmp) are a hand run's only
+# restarts; the engine checkpoints at the same steps (checkpoint.STEP.restart, with the
+# records a resume checks), so that each restart is written once.
+HAND_RUN_ONLY = frozenset({"restart"})
 BED_TYPE = 2  # the atom type of the glued bed (templates/heap.lmp.j2, stage glue)
 
 
@@ -163,21 +164,15 @@ class HeapRun:
         if self.rank == 0:
             rundir.atomic_write_text(self.run_dir / name, text)
 
-    def _write_monitor(self) -> None:
-        self._write(rundir.MONITOR, rundir.monitor_text(self.monitor))
-
     def _checkpoint(self) -> None:
-        """Write a checkpoint (under a temporary name, renamed once complete), then its
-        record (checkpoint.STEP.json and state.json); keep the newest two."""
+        """LAMMPS writes a checkpoint (under a temporary name); rank 0 writes monitor.csv
+        and commits it (:func:`rundir.commit_checkpoint`: renamed, its record, the newest
+        two kept)."""
         step = self.progress.step
         self._command(self.templates.checkpoint(step))
-        self._write_monitor()
+        self._write(rundir.MONITOR, rundir.monitor_text(self.monitor))
         if self.rank == 0:
-            path = rundir.checkpoint_path(self.run_dir, step)
-            os.replace(path.with_name(path.name + ".tmp"), path)
-            rundir.write_checkpoint_record(self.run_dir, step, self.progress.to_dict())
-            for old, _ in list(rundir.iter_checkpoints(self.run_dir))[CHECKPOINTS_KEPT:]:
-                rundir.remove_checkpoint(self.run_dir, old)
+            rundir.commit_checkpoint(self.run_dir, step, self.progress.to_dict())
 
     def _log(self, text: str) -> None:
         for reporter in self.reporters:
@@ -205,7 +200,7 @@ class HeapRun:
                 status, message, lammps_message = "failed", str(exc), exc.lammps_message
             except Exception as exc:  # LAMMPS raises a bare Exception carrying its ERROR line
                 status = "failed"
-                lammps_message = lammps_error(exc, self.run_dir / "log.lammps")
+                lammps_message = lammps_error(exc, self.run_dir / rundir.LAMMPS_LOG)
                 if is_lammps_error(lammps_message):
                     message = f"LAMMPS failed in stage {self.progress.stage}: {lammps_message}"
                 else:  # not LAMMPS: our own bug or environment; say so plainly
@@ -215,16 +210,16 @@ class HeapRun:
                 os.chdir(cwd)
             if status != "failed":
                 self._close_lammps()
-            if self.rank == 0 and status in rundir.FINISHED and status != "failed":
-                rundir.merge_after_resume(self.run_dir)
-            self._write_monitor()
-            summary = self._summary(status, message, lammps_message, time.monotonic() - started)
-            if self.rank == 0:
-                rundir.atomic_write_json(self.run_dir / rundir.SUMMARY, summary)
+            document = rundir.summary_document(
+                status=status, message=message, lammps_message=lammps_message,
+                wall_time_s=time.monotonic() - started, protocol=self.config.protocol,
+                progress=self.progress, timings=self.timings, monitor=self.monitor,
+            )  # fmt: skip
+            summary = rundir.finish_run(self.run_dir, document, self.monitor, write=self.rank == 0)
             self._log(f"status {status}: {message}")
         for reporter in self.reporters:
             reporter.close()
-        return RunSummary.from_dict(summary, self.run_dir)
+        return summary
 
     def _close_lammps(self) -> None:
         if self.lmp is not None:
@@ -334,6 +329,8 @@ class HeapRun:
         ``"interrupted"`` when stopped, else None."""
         t0, step0 = time.monotonic(), self.progress.step
         for command in deck_commands(text):
+            if _first_word(command) in HAND_RUN_ONLY:
+                continue
             length = _run_length(command)
             if length is None:
                 if not replayed:
@@ -472,280 +469,3 @@ class HeapRun:
         self._log(f"{verdict.status} at step {self.progress.step}: {verdict.reason}")
         if self.rank == 0:
             rundir.atomic_write_json(self.run_dir / rundir.STEADY, verdict.to_dict())
-
-    # ----------------------------------------------------------------- summary
-    def _summary(self, status: str, message: str, lammps_message: str, wall: float) -> dict:
-        pr = self.config.protocol
-        steps_run = sum(t["steps"] for t in self.timings.values())
-        run_wall = sum(t["wall_time_s"] for t in self.timings.values())
-        window = None
-        if self.progress.window_start is not None and status == "done":
-            end = self.progress.window_end or self.progress.window_start + pr.average_steps
-            window = [self.progress.window_start, end]
-        outputs = {
-            key: name
-            for key, name in {
-                "deck": rundir.DECK,
-                "config": rundir.CONFIG,
-                "log": "log.lammps",
-                "run_log": rundir.RUN_LOG,
-                "profiles": "profiles.dat",
-                "series": "series.dat",
-                "monitor": rundir.MONITOR,
-                "steady": rundir.STEADY,
-                "dump": "grains.dump",
-                "contacts": "contacts.dump",
-                "final_dump": "final.dump",
-                "final_restart": "final.restart",
-                "state": rundir.STATE,
-            }.items()
-            if (self.run_dir / name).exists()
-        }
-        walls = {}
-        tail = [
-            r
-            for r in self.monitor
-            if self.progress.tilt_step and r["step"] > self.progress.tilt_step
-        ]
-        if tail:
-            walls = {
-                "mean_grains_on_wall_lo": float(np.mean([r["n_wall_lo"] for r in tail])),
-                "mean_grains_on_wall_hi": float(np.mean([r["n_wall_hi"] for r in tail])),
-            }
-        return {
-            "status": status,
-            "message": message,
-            "lammps_message": lammps_message,
-            "lammps_heap_version": __version__,
-            "lammps_version": _lammps_version(),
-            "seed": pr.seed,
-            "steps": {
-                "final": self.progress.step,
-                "tilt": self.progress.tilt_step,
-                "averaging_window": window,
-                "stopped_at_target_precision": self.progress.window_end is not None,
-                "block_steps": pr.block_steps,
-                "timestep": pr.timestep,
-            },
-            "bed": self.progress.bed,
-            "walls": walls or None,
-            "steady": self.progress.steady,
-            "timings": {
-                "wall_time_s": wall,
-                "steps_per_s": steps_run / run_wall if run_wall > 0 else 0.0,
-                "stages": self.timings,
-            },
-            "outputs": outputs,
-        }
-
-
-def _lammps_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("lammps")
-    except Exception:  # pragma: no cover - metadata always present for the wheel
-        return "unknown"
-
-
-# --------------------------------------------------------------------- entry points
-KNOWN_FILES = (
-    rundir.SUMMARY, rundir.STATE, rundir.CONFIG, rundir.DECK, rundir.MONITOR, rundir.STEADY,
-    rundir.RUN_LOG, "log.lammps", "profiles.dat", "series.dat", "grains.dump", "contacts.dump",
-    "final.dump", "final.restart", "restart.a.lmp", "restart.b.lmp", "analysis.json",
-    "profiles.csv", "profiles_cg.csv", *rundir.FIGURE_FILES,
-)  # fmt: skip
-
-
-def prepare_run_dir(
-    config: SimulationConfig, run_dir: Path, force: bool, keep_log: bool = False
-) -> None:
-    """Make ``run_dir`` ready for a fresh run: refuse to overwrite anything that holds a
-    run (finished, interrupted or damaged) unless ``force``; write the deck and the
-    resolved configuration. ``keep_log``: keep run.log (a resume that starts over)."""
-    run_dir.mkdir(parents=True, exist_ok=True)
-    found = rundir.inspect(run_dir, check_lock=False, verify=False)
-    if found.status != "pending" and not force:
-        if found.status == "interrupted":
-            hint = "resume it ({resume=True|--resume}) or start over ({force=True|--force})"
-        elif found.status == "damaged":
-            hint = f"{found.note}"
-        else:
-            hint = "overwrite it with {force=True|--force}"
-        raise ConfigError(
-            "{run_dir|--out}", str(run_dir), f"holds a run with status {found.status}; {hint}"
-        )
-    for name in KNOWN_FILES:
-        if not (keep_log and name == rundir.RUN_LOG):
-            (run_dir / name).unlink(missing_ok=True)
-    for name in rundir.BLOCK_FILES:
-        (run_dir / (name + rundir.OLD_SUFFIX)).unlink(missing_ok=True)
-    for path in run_dir.glob("checkpoint.*"):  # checkpoints, records, damaged ones set aside
-        path.unlink()
-    header = {
-        "lammps_heap": __version__,
-        "lammps": _lammps_version(),
-        "seed": config.protocol.seed,
-        "python": sys.version.split()[0],
-    }
-    rundir.atomic_write_text(run_dir / rundir.CONFIG, to_toml(config, header=header))
-    rundir.atomic_write_text(run_dir / rundir.DECK, render_deck(config))
-
-
-def plan_run(
-    config: SimulationConfig | None, run_dir: str | Path, *, resume: bool, force: bool = False
-) -> tuple[SimulationConfig, Path, bool]:
-    """Get ``run_dir`` ready and say how to go on: (config, run_dir, resume?).
-
-    A fresh run writes the deck and the resolved configuration (refusing a directory
-    that holds a run unless ``force``). A resume reloads the configuration that ran and
-    goes on from the newest checkpoint that matches its record, setting damaged newer
-    ones aside (``NAME.damaged``); it starts over only when the run stopped before its
-    first checkpoint with nothing to lose, and refuses (RunDirError, nothing changed) a
-    run it cannot go on with: finished but without a readable summary, or with no
-    readable checkpoint. What it finds and does goes to run.log and stderr.
-    """
-    run_dir = Path(run_dir)
-    if not resume:
-        if config is None:
-            raise ConfigError("config", None, "a fresh run needs a configuration")
-        prepare_run_dir(config, run_dir, force)
-        return config, run_dir, False
-    if not (run_dir / rundir.CONFIG).exists():
-        raise ConfigError("{run_dir|--resume}", str(run_dir), "holds no run (no config.toml)")
-    found = rundir.inspect(run_dir, check_lock=False)
-    if found.status in rundir.FINISHED:
-        raise ConfigError(
-            "{run_dir|--resume}", str(run_dir), f"holds a finished run (status {found.status})"
-        )
-    if found.status == "damaged":
-        raise RunDirError(str(run_dir), found.note)
-    config = load_config(run_dir / rundir.CONFIG)
-    if found.resume is None:  # stopped before its first checkpoint: nothing to lose
-        prepare_run_dir(config, run_dir, force=True, keep_log=True)
-        _tell(run_dir, "no checkpoint yet: starting over from step 0")
-        return config, run_dir, False
-    config_path, deck_path = run_dir / rundir.CONFIG, run_dir / rundir.DECK
-    if not deck_path.exists():
-        raise RunDirError(str(run_dir), (
-            "deck.lmp, the deck this run started with and a resume replays, is missing; "
-            f"restore it with: {{lammps_heap.write_deck(lammps_heap.load_config('{config_path}'), "
-            f"'{deck_path}')|lammps-heap deck {config_path} -o {deck_path}}} (the same package "
-            "version renders the same deck), or "
-            "start over with {force=True|--force}"
-        ))  # fmt: skip
-    for note in found.findings:
-        _tell(run_dir, f"found: {note}")
-    for checkpoint in found.skipped:
-        aside = checkpoint.path.with_name(checkpoint.path.name + rundir.DAMAGED_SUFFIX)
-        os.replace(checkpoint.path, aside)
-        _tell(run_dir, f"{checkpoint.path.name} set aside as {aside.name}")
-    if found.findings:
-        _tell(run_dir, f"resuming from {found.resume.path.name} and its record")
-    return config, run_dir, True
-
-
-def _tell(run_dir: Path, text: str) -> None:
-    """Say what a resume found or did: in run.log and in the log (a warning: whoever
-    resumes should know)."""
-    RunLog(run_dir).message(text)
-    logger.warning("%s: %s", run_dir, text)
-
-
-def run_point(
-    config: SimulationConfig | None,
-    run_dir: str | Path,
-    *,
-    resume: bool = False,
-    force: bool = False,
-    ranks: int = 1,
-    verbose: bool | None = None,
-    quiet: bool | None = None,
-    reporters: list[Reporter] | None = None,
-) -> RunSummary:
-    """Run one point into ``run_dir`` (or resume it); returns its :class:`RunSummary`.
-
-    ``ranks``: MPI ranks (mpiexec from the mpich wheel); ``verbose``: progress bars (None:
-    on a terminal or in a notebook; ``quiet=True`` is ``verbose=False``); ``reporters``
-    replaces the default ones (the run log and the bars). The run directory is locked
-    for the whole run (:func:`rundir.locked`): a second writer gets
-    :class:`~lammps_heap.errors.RunInProgress`.
-    """
-    with rundir.locked(run_dir, create=not resume):
-        return execute_point(
-            config, run_dir, resume=resume, force=force, ranks=ranks,
-            verbose=False if quiet else verbose, reporters=reporters,
-        )  # fmt: skip
-
-
-def execute_point(
-    config: SimulationConfig | None,
-    run_dir: str | Path,
-    *,
-    resume: bool = False,
-    force: bool = False,
-    ranks: int = 1,
-    verbose: bool | None = None,
-    reporters: list[Reporter] | None = None,
-) -> RunSummary:
-    """:func:`run_point` for a caller that holds ``run_dir``'s lock already."""
-    if ranks < 1:
-        raise ConfigError("{ranks|--ranks}", ranks, "must be >= 1")
-    config, path, resuming = plan_run(config, run_dir, resume=resume, force=force)
-    if ranks == 1:
-        reps = reporters if reporters is not None else default_reporters(path, verbose)
-        return HeapRun(config, path, reps).execute(resume=resuming)
-    argv = ["run", "--execute", str(path), "--mode", "resume" if resuming else "fresh"]
-    argv += ["--quiet"] if verbose is False else []
-    command, env = mpi_command(ranks, argv)
-    code = run_ranks(command, env)
-    try:
-        return RunSummary.load(path)
-    except RunDirError:
-        raise RunError(
-            f"mpiexec exited with status {code} and no summary", run_dir=str(path)
-        ) from None
-
-
-def run_ranks(command: list[str], env: dict[str, str]) -> int:
-    """Run mpiexec until its ranks end (the caller holds the run directory's lock).
-
-    SIGINT and SIGTERM here are passed on to mpiexec, which passes them to every rank
-    (each checkpoints and stops at the next block); mpiexec gets SIGTERM if this
-    process dies (:func:`children.die_with_parent`), so no rank outlives it.
-    """
-    import subprocess
-
-    from lammps_heap.engine.children import die_with_parent
-
-    proc = subprocess.Popen(command, env=env, preexec_fn=die_with_parent(signal.SIGTERM))
-
-    def forward(signum: int, frame: object) -> None:
-        if proc.poll() is None:
-            proc.send_signal(signum)
-
-    main = threading.current_thread() is threading.main_thread()
-    signals = (signal.SIGINT, signal.SIGTERM) if main else ()
-    previous = {s: signal.signal(s, forward) for s in signals}
-    try:
-        return proc.wait()
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-
-
-def mpi_command(ranks: int, argv: list[str]) -> tuple[list[str], dict[str, str]]:
-    """The mpiexec command line (from the mpich wheel) and environment that run
-    ``python -m lammps_heap ARGV`` on ``ranks`` MPI ranks."""
-    from lammps_heap._mpi import lib_dir
-
-    mpiexec = shutil.which("mpiexec", path=str(Path(sys.executable).parent)) or shutil.which(
-        "mpiexec"
-    )
-    if mpiexec is None:
-        raise ConfigError("{ranks|--ranks}", ranks, "needs mpiexec (pip install 'lammps[mpi]')")
-    env = dict(os.environ)
-    libs = lib_dir()
-    if libs:
-        env["LD_LIBRARY_PATH"] = os.pathsep.join(filter(None, [libs, env.get("LD_LIBRARY_PATH")]))
-    return [mpiexec, "-n", str(ranks), sys.executable, "-m", "lammps_heap", *argv], env

@@ -309,7 +309,7 @@ def _analysis(run_dir: Path, notes: list[str]) -> Analysis | None:
     fresh = stored.exists() and (
         not summary.exists() or stored.stat().st_mtime >= summary.stat().st_mtime
     )
-    if not fresh and (run_dir / "profiles.dat").exists():
+    if not fresh and (run_dir / rundir.PROFILES).exists():
         try:
             result = analyze_run_dir(run_dir)
         except (LammpsHeapError, ValueError, KeyError) as exc:
@@ -331,7 +331,7 @@ def last_snapshot(run_dir: Path) -> tuple[int, pd.DataFrame] | None:
     from lammps_heap.rundir import raw
 
     with raw.raw_files(run_dir) as files:
-        for path in (run_dir / "final.dump", files[raw.SNAPSHOTS]):
+        for path in (run_dir / rundir.FINAL_DUMP, files[rundir.SNAPSHOTS]):
             if path is not None and path.exists():
                 last = None
                 for last in iter_dump(path):  # noqa: B007 - the last frame is wanted

@@ -13,6 +13,7 @@ and needs no state.json.
 from __future__ import annotations
 
 import hashlib
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -21,15 +22,28 @@ from typing import Any, TypeGuard
 from lammps_heap.deck import STAGES
 from lammps_heap.errors import RunDirError
 from lammps_heap.outputs import split_blocks
-from lammps_heap.rundir.files import STATE, atomic_write_json, atomic_write_text, read_json
+from lammps_heap.rundir.files import (
+    CHECKPOINT_PREFIX,
+    CONTACTS,
+    PROFILES,
+    SERIES,
+    SNAPSHOTS,
+    STATE,
+    atomic_write_json,
+    atomic_write_text,
+    checkpoint_name,
+    checkpoint_record_name,
+    read_json,
+)
 
 BLOCK_FILES = {
-    "series.dat": "ave_time",
-    "profiles.dat": "ave_chunk",
-    "grains.dump": "dump",
-    "contacts.dump": "dump",  # dump local: the same frame layout (ITEM: NUMBER OF ENTRIES)
+    SERIES: "ave_time",
+    PROFILES: "ave_chunk",
+    SNAPSHOTS: "dump",
+    CONTACTS: "dump",  # dump local: the same frame layout (ITEM: NUMBER OF ENTRIES)
 }
 OLD_SUFFIX = ".before-resume"
+CHECKPOINTS_KEPT = 2  # the newest two: a resume falls back on the older if the newer is damaged
 
 
 def _join(old: Path, current: Path, kind: str, up_to: int | None) -> list[str]:
@@ -67,9 +81,9 @@ def merge_after_resume(run_dir: Path) -> None:
 def iter_checkpoints(run_dir: Path) -> Iterator[tuple[int, Path]]:
     """(step, path) of the checkpoint restart files, newest first."""
     found = []
-    for path in run_dir.glob("checkpoint.*.restart"):
+    for path in run_dir.glob(checkpoint_name("*")):
         try:
-            found.append((int(path.name.split(".")[1]), path))
+            found.append((int(path.name.removeprefix(CHECKPOINT_PREFIX).split(".")[0]), path))
         except (IndexError, ValueError):
             continue
     yield from sorted(found, reverse=True)
@@ -123,11 +137,11 @@ class Progress:
 
 
 def checkpoint_path(run_dir: Path, step: int) -> Path:
-    return Path(run_dir) / f"checkpoint.{step}.restart"
+    return Path(run_dir) / checkpoint_name(step)
 
 
 def record_path(run_dir: Path, step: int) -> Path:
-    return Path(run_dir) / f"checkpoint.{step}.json"
+    return Path(run_dir) / checkpoint_record_name(step)
 
 
 def _sha256(path: Path) -> str:
@@ -135,25 +149,38 @@ def _sha256(path: Path) -> str:
         return hashlib.file_digest(handle, "sha256").hexdigest()
 
 
+def _record(run_dir: Path, step: int, progress: dict[str, Any]) -> dict[str, Any]:
+    path = checkpoint_path(run_dir, step)
+    return {"checkpoint": step, **progress, "size": path.stat().st_size, "sha256": _sha256(path)}
+
+
 def write_checkpoint_record(run_dir: Path, step: int, progress: dict[str, Any]) -> dict:
     """Record a checkpoint just written: checkpoint.STEP.json and state.json get where
     the run is and the checkpoint's size and sha256. Returns the record."""
-    path = checkpoint_path(run_dir, step)
-    record = {
-        "checkpoint": step,
-        **progress,
-        "size": path.stat().st_size,
-        "sha256": _sha256(path),
-    }
+    record = _record(run_dir, step, progress)
     atomic_write_json(record_path(run_dir, step), record)
     atomic_write_json(Path(run_dir) / STATE, record)
     return record
 
 
 def remove_checkpoint(run_dir: Path, step: int) -> None:
-    """Delete an old checkpoint and its record (the engine keeps the newest two)."""
+    """Delete an old checkpoint and its record."""
     checkpoint_path(run_dir, step).unlink(missing_ok=True)
     record_path(run_dir, step).unlink(missing_ok=True)
+
+
+def commit_checkpoint(run_dir: Path, step: int, progress: dict[str, Any]) -> None:
+    """A checkpoint LAMMPS has just written as checkpoint.STEP.restart.tmp: renamed into
+    place once complete, its record written, only the newest :data:`CHECKPOINTS_KEPT`
+    kept, and state.json last (so that a directory whose state.json names this
+    checkpoint holds no more than CHECKPOINTS_KEPT, however the run is killed)."""
+    path = checkpoint_path(run_dir, step)
+    os.replace(path.with_name(path.name + ".tmp"), path)
+    record = _record(run_dir, step, progress)
+    atomic_write_json(record_path(run_dir, step), record)
+    for old, _ in list(iter_checkpoints(run_dir))[CHECKPOINTS_KEPT:]:
+        remove_checkpoint(run_dir, old)
+    atomic_write_json(Path(run_dir) / STATE, record)
 
 
 @dataclass(frozen=True)
@@ -227,7 +254,7 @@ def read_checkpoints(run_dir: Path, verify: bool = True) -> tuple[list[Checkpoin
         elif problem := _record_problem(state, named):
             notes.append(f"state.json {problem}")
         elif not checkpoint_path(run_dir, named).exists():
-            notes.append(f"state.json names checkpoint.{named}.restart, which is missing")
+            notes.append(f"state.json names {checkpoint_name(named)}, which is missing")
     return found, notes
 
 

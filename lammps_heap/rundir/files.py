@@ -11,12 +11,14 @@ import json
 import math
 import os
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
 STATUSES = ("running", "done", "arrested", "not_steady", "failed", "interrupted")
 FINISHED = ("done", "arrested", "not_steady", "failed")
 
+# The package's own files.
 SUMMARY = "summary.json"
 STATE = "state.json"
 CONFIG = "config.toml"
@@ -25,9 +27,64 @@ MONITOR = "monitor.csv"
 STEADY = "steady.json"
 RUN_LOG = "run.log"
 LOCK = "run.lock"
+# The analysis's (lammps_heap.analysis.results): analysis.json and its profile tables.
+ANALYSIS = "analysis.json"
+PROFILES_CSV = "profiles.csv"
+PROFILES_CG_CSV = "profiles_cg.csv"  # the coarse-grained profiles (analyze --coarse-grain)
 # The run's pictures (lammps_heap.plots.run), PNG and PDF each.
 RUN_FIGURES = ("profiles", "time_series", "snapshot")
 FIGURE_FILES = tuple(f"{name}.{ext}" for name in RUN_FIGURES for ext in ("png", "pdf"))
+
+# LAMMPS's files. The deck names them (templates/heap.lmp.j2, the only LAMMPS text: a
+# deck run by a stock ``lmp -in`` writes them too); tests/test_deck.py checks that it
+# names these.
+LAMMPS_LOG = "log.lammps"
+SERIES = "series.dat"  # fix ave/time: the monitored series, from the tilt on
+PROFILES = "profiles.dat"  # fix ave/chunk: one profile block per block_steps
+SNAPSHOTS = "grains.dump"  # dump custom: per-grain snapshots every dump_every steps
+CONTACTS = "contacts.dump"  # dump local: every contact at the same steps (output.contacts)
+FINAL_DUMP = "final.dump"
+FINAL_RESTART = "final.restart"
+# The deck's own restart files (its ``restart`` command): written by a hand run only; the
+# engine checkpoints instead (lammps_heap.engine.run.HAND_RUN_ONLY). A fresh run still
+# removes those an older version left.
+HAND_RESTARTS = ("restart.a.lmp", "restart.b.lmp")
+# The engine's checkpoints (templates/engine.lmp.j2 names them too) and their records.
+CHECKPOINT_PREFIX = "checkpoint."
+
+
+def checkpoint_name(step: int | str) -> str:
+    """checkpoint.STEP.restart: the engine's checkpoint at ``step`` (``"*"``: a glob)."""
+    return f"{CHECKPOINT_PREFIX}{step}.restart"
+
+
+def checkpoint_record_name(step: int) -> str:
+    """checkpoint.STEP.json: the record beside it (lammps_heap.rundir.checkpoints)."""
+    return f"{CHECKPOINT_PREFIX}{step}.json"
+
+
+# Every file of a run directory by role: summary.json's ``outputs`` (those that exist).
+OUTPUTS = {
+    "deck": DECK,
+    "config": CONFIG,
+    "log": LAMMPS_LOG,
+    "run_log": RUN_LOG,
+    "profiles": PROFILES,
+    "series": SERIES,
+    "monitor": MONITOR,
+    "steady": STEADY,
+    "dump": SNAPSHOTS,
+    "contacts": CONTACTS,
+    "final_dump": FINAL_DUMP,
+    "final_restart": FINAL_RESTART,
+    "state": STATE,
+}
+# What a fresh run replaces (besides checkpoints and the parts set aside by a resume).
+RUN_FILES = (
+    SUMMARY, STATE, CONFIG, DECK, MONITOR, STEADY, RUN_LOG, LAMMPS_LOG, SERIES, PROFILES,
+    SNAPSHOTS, CONTACTS, FINAL_DUMP, FINAL_RESTART, *HAND_RESTARTS, ANALYSIS, PROFILES_CSV,
+    PROFILES_CG_CSV, *FIGURE_FILES,
+)  # fmt: skip
 
 
 def _umask() -> int:
@@ -101,3 +158,11 @@ def monitor_text(rows: list[dict[str, float]]) -> str:
     lines = [",".join(names)]
     lines += [",".join(repr(row.get(c, math.nan)) for c in names) for row in rows]
     return "\n".join(lines) + "\n"
+
+
+def append_run_log(run_dir: str | Path, text: str) -> None:
+    """One timestamped line appended to RUN_DIR/run.log (flushed at once: the log of a run
+    killed hard ends with its last event)."""
+    stamp = time.strftime("%Y-%m-%d %H:%M:%S")
+    with open(Path(run_dir) / RUN_LOG, "a") as handle:
+        handle.write(f"{stamp} {text}\n")

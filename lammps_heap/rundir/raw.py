@@ -27,10 +27,8 @@ from pathlib import Path
 
 from lammps_heap.errors import RunDirError
 from lammps_heap.outputs import split_blocks
-from lammps_heap.rundir.files import atomic_write_text
+from lammps_heap.rundir.files import PROFILES, SNAPSHOTS, atomic_write_text
 
-PROFILES = "profiles.dat"
-SNAPSHOTS = "grains.dump"
 RAW_DIR = "raw"
 ARCHIVES = {PROFILES: f"{RAW_DIR}/{PROFILES}.xz", SNAPSHOTS: f"{RAW_DIR}/{SNAPSHOTS}.xz"}
 SNAPSHOT_COLUMNS = ("id", "type", "x", "y", "z", "ix", "radius", "mass", "vx", "vy", "vz")
@@ -57,7 +55,7 @@ def reduce_dump(text: str, first_step: int, last_step: int) -> str:
         names = block[8].split()[2:]
         missing = [c for c in SNAPSHOT_COLUMNS if c not in names]
         if missing:
-            raise RunDirError("grains.dump", f"step {step} has no column {', '.join(missing)}")
+            raise RunDirError(SNAPSHOTS, f"step {step} has no column {', '.join(missing)}")
         keep = [names.index(c) for c in SNAPSHOT_COLUMNS]
         out += block[:8]
         out.append("ITEM: ATOMS " + " ".join(SNAPSHOT_COLUMNS) + "\n")

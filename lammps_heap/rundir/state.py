@@ -12,7 +12,16 @@ from lammps_heap.rundir.checkpoints import (
     Checkpoint,
     read_checkpoints,
 )
-from lammps_heap.rundir.files import FINISHED, MONITOR, RUN_LOG, STATUSES, SUMMARY, read_json
+from lammps_heap.rundir.files import (
+    FINAL_RESTART,
+    FINISHED,
+    LAMMPS_LOG,
+    MONITOR,
+    RUN_LOG,
+    STATUSES,
+    SUMMARY,
+    read_json,
+)
 from lammps_heap.rundir.lock import is_locked, lock_holder
 
 _FINAL_STATUS_LINE = re.compile(r"\bstatus (done|arrested|not_steady|failed): ")
@@ -23,8 +32,8 @@ def finished_evidence(run_dir: Path) -> str:
     or a final status line in run.log ("" when nothing does)."""
     run_dir = Path(run_dir)
     evidence = []
-    if (run_dir / "final.restart").exists():
-        evidence.append("final.restart is written")
+    if (run_dir / FINAL_RESTART).exists():
+        evidence.append(f"{FINAL_RESTART} is written")
     try:
         lines = (run_dir / RUN_LOG).read_text(errors="replace").splitlines()
     except OSError:
@@ -107,7 +116,7 @@ def inspect(run_dir: str | Path, *, check_lock: bool = True, verify: bool = True
             f"nothing to resume from ({'; '.join(notes)}, no checkpoint); nothing was "
             "changed: start over with {force=True|--force}"
         ))  # fmt: skip
-    started = [n for n in ("log.lammps", MONITOR) if (run_dir / n).exists()]
+    started = [n for n in (LAMMPS_LOG, MONITOR) if (run_dir / n).exists()]
     data = [
         n for n in BLOCK_FILES if (run_dir / n).exists() or (run_dir / (n + OLD_SUFFIX)).exists()
     ]

@@ -1,9 +1,12 @@
-"""How a run ended: :class:`RunSummary`, the typed view of RUN_DIR/summary.json.
+"""How a run ended: RUN_DIR/summary.json, written from :func:`summary_document` and read
+back as :class:`RunSummary`.
 
-The engine writes summary.json (docs, "The run directory"); this object reads it back
-with typed fields (status, steps, the averaging window, timings, paths of the outputs)
-and gives the document itself with :meth:`RunSummary.to_dict`. Reading ``summary["status"]``
-as a mapping still works, for code written when runs returned the JSON document.
+The engine gives what it knows at the end of a run to :func:`summary_document`
+(lammps_heap.rundir.lifecycle.finish_run writes it; docs, "The run directory");
+:class:`RunSummary` reads it back with typed fields (status, steps, the averaging window,
+timings, paths of the outputs) and gives the document itself with
+:meth:`RunSummary.to_dict`. Reading ``summary["status"]`` as a mapping still works, for
+code written when runs returned the JSON document.
 """
 
 from __future__ import annotations
@@ -14,7 +17,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from lammps_heap._version import __version__
+from lammps_heap.config import Protocol
 from lammps_heap.errors import RunDirError
+from lammps_heap.rundir.checkpoints import Progress
 from lammps_heap.rundir.files import SUMMARY, read_json
 
 # Exit status of ``lammps-heap run`` per run status (docs, "Commands").
@@ -199,3 +207,68 @@ def _steady(doc: Any) -> SteadyVerdict | None:
         rms_speed=math.nan if rms is None else float(rms),
         reason=str(doc.get("reason", "")),
     )
+
+
+# ---------------------------------------------------------------------- writing
+def lammps_version() -> str:
+    """The installed ``lammps`` wheel's version (recorded in config.toml and summary.json)."""
+    try:
+        from importlib.metadata import version
+
+        return version("lammps")
+    except Exception:  # pragma: no cover - metadata always present for the wheel
+        return "unknown"
+
+
+def summary_document(
+    *,
+    status: str,
+    message: str,
+    lammps_message: str,
+    wall_time_s: float,
+    protocol: Protocol,
+    progress: Progress,
+    timings: dict[str, dict[str, float]],
+    monitor: list[dict[str, float]],
+) -> dict[str, Any]:
+    """summary.json's document from what the engine knows at the end of a run (``timings``:
+    per stage, wall_time_s and steps; ``monitor``: the sampled series), all but its
+    ``outputs``, which :func:`~lammps_heap.rundir.lifecycle.finish_run` adds once the files
+    are final. The averaging window is given for a ``done`` run only."""
+    steps_run = sum(t["steps"] for t in timings.values())
+    run_wall = sum(t["wall_time_s"] for t in timings.values())
+    window = None
+    if progress.window_start is not None and status == "done":
+        end = progress.window_end or progress.window_start + protocol.average_steps
+        window = [progress.window_start, end]
+    tail = [r for r in monitor if progress.tilt_step and r["step"] > progress.tilt_step]
+    walls = None
+    if tail:
+        walls = {
+            "mean_grains_on_wall_lo": float(np.mean([r["n_wall_lo"] for r in tail])),
+            "mean_grains_on_wall_hi": float(np.mean([r["n_wall_hi"] for r in tail])),
+        }
+    return {
+        "status": status,
+        "message": message,
+        "lammps_message": lammps_message,
+        "lammps_heap_version": __version__,
+        "lammps_version": lammps_version(),
+        "seed": protocol.seed,
+        "steps": {
+            "final": progress.step,
+            "tilt": progress.tilt_step,
+            "averaging_window": window,
+            "stopped_at_target_precision": progress.window_end is not None,
+            "block_steps": protocol.block_steps,
+            "timestep": protocol.timestep,
+        },
+        "bed": progress.bed,
+        "walls": walls,
+        "steady": progress.steady,
+        "timings": {
+            "wall_time_s": wall_time_s,
+            "steps_per_s": steps_run / run_wall if run_wall > 0 else 0.0,
+            "stages": timings,
+        },
+    }

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from lammps_heap import rundir
-from lammps_heap.engine.children import die_with_parent
+from lammps_heap._children import die_with_parent
 from lammps_heap.engine.reporters import progress_bar, progress_wanted
 from lammps_heap.errors import ConfigError, LammpsHeapError, RunInProgress, spell
 from lammps_heap.sweep.figures import plot_sweep

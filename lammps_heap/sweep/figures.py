@@ -65,9 +65,9 @@ def sweep_series(results: SweepResults, group_rows: pd.DataFrame) -> list[Profil
         rows = group_rows[group_rows[THETA] == theta].sort_values("replica")
         for _, row in rows.iterrows():
             path = results.out / row["dir"]
-            if row["status"] not in FINISHED_OK or not (path / "profiles.csv").exists():
+            if row["status"] not in FINISHED_OK or not (path / rundir.PROFILES_CSV).exists():
                 continue
-            table = pd.read_csv(path / "profiles.csv")
+            table = pd.read_csv(path / rundir.PROFILES_CSV)
             try:
                 analysis = Analysis.load(path)
             except LammpsHeapError:  # profiles without their analysis: draw the data
