@@ -24,151 +24,75 @@ from typing import TYPE_CHECKING, Any
 
 from lammps_heap._version import __version__
 
-# The public API: name -> the module that defines it, imported when first used (so that
-# asking for load_config imports neither matplotlib nor Dask).
-_CONFIG, _DECK, _RUNDIR, _ANALYSIS = (
-    "lammps_heap.config", "lammps_heap.deck", "lammps_heap.rundir", "lammps_heap.analysis",
-)  # fmt: skip
-_SWEEP, _FIGURES, _PLOTS, _API_MODULE, _ERRORS = (
-    "lammps_heap.sweep", "lammps_heap.sweep.figures", "lammps_heap.plots",
-    "lammps_heap.api", "lammps_heap.errors",
-)  # fmt: skip
-_API = {
-    "SimulationConfig": _CONFIG,
-    "load_config": _CONFIG,
-    "explain": _DECK,
-    "render_deck": _DECK,
-    "write_deck": _DECK,
-    "RunSummary": _RUNDIR,
-    "Analysis": _ANALYSIS,
-    "CoarseAnalysis": _ANALYSIS,
-    "Kernel": _ANALYSIS,
-    "Sweep": "lammps_heap.sweep.grid",
-    "load_sweep": "lammps_heap.sweep.grid",
-    "SweepReport": "lammps_heap.sweep.execution",
-    "SweepResults": "lammps_heap.sweep.results",
-    "plot_l_nu_vs_tan_theta": _FIGURES,
-    "plot_lambda_vs_h": _FIGURES,
-    "plot_sweep": _FIGURES,
-    "sweep_series": _FIGURES,
-    "ProfileSeries": _PLOTS,
-    "RunFigures": _PLOTS,
-    "plot_mu_of_i": _PLOTS,
-    "plot_run": _PLOTS,
-    "plot_run_profiles": _PLOTS,
-    "plot_snapshot": _PLOTS,
-    "plot_solid_fraction": _PLOTS,
-    "plot_time_series": _PLOTS,
-    "plot_velocity": _PLOTS,
-    "analyze": _API_MODULE,
-    "load_analysis": _API_MODULE,
-    "load_results": _API_MODULE,
-    "load_summary": _API_MODULE,
-    "run_point": _API_MODULE,
-    "run_sweep": _API_MODULE,
-    "LammpsHeapError": _ERRORS,
-    "ConfigError": _ERRORS,
-    "DeckError": _ERRORS,
-    "RunError": _ERRORS,
-    "RunDirError": _ERRORS,
-    "RunInProgress": _ERRORS,
-    "StoreError": _ERRORS,
-    "AnalysisError": _ERRORS,
-    "Estimate": "lammps_heap.analysis.fits",
-    "FitResult": "lammps_heap.analysis.fits",
-}
-
-__all__ = [
-    "Analysis",
-    "AnalysisError",
-    "CoarseAnalysis",
-    "ConfigError",
-    "DeckError",
-    "Estimate",
-    "FitResult",
-    "Kernel",
-    "LammpsHeapError",
-    "ProfileSeries",
-    "RunDirError",
-    "RunError",
-    "RunFigures",
-    "RunInProgress",
-    "RunSummary",
-    "SimulationConfig",
-    "StoreError",
-    "Sweep",
-    "SweepReport",
-    "SweepResults",
-    "__version__",
-    "analyze",
-    "explain",
-    "load_analysis",
-    "load_config",
-    "load_results",
-    "load_summary",
-    "load_sweep",
-    "plot_l_nu_vs_tan_theta",
-    "plot_lambda_vs_h",
-    "plot_mu_of_i",
-    "plot_run",
-    "plot_run_profiles",
-    "plot_snapshot",
-    "plot_solid_fraction",
-    "plot_sweep",
-    "plot_time_series",
-    "plot_velocity",
-    "render_deck",
-    "run_point",
-    "run_sweep",
-    "sweep_series",
-    "write_deck",
-]
-
-if TYPE_CHECKING:  # pragma: no cover - the names the lazy loader gives
-    from lammps_heap.analysis import CoarseAnalysis, Kernel
+if TYPE_CHECKING:  # pragma: no cover
+    # The public API, its one list: each name from the module that defines it. Type
+    # checkers read these imports; at run time they are not run, the lazy loader below
+    # reads them instead (_API) and imports a name's module when the name is first used,
+    # so that asking for load_config imports neither matplotlib nor Dask.
+    from lammps_heap.analysis import Analysis, CoarseAnalysis, Kernel
     from lammps_heap.analysis.fits import Estimate, FitResult
     from lammps_heap.api import (
-        Analysis,
-        LammpsHeapError,
-        ProfileSeries,
-        RunFigures,
-        RunSummary,
-        SimulationConfig,
-        Sweep,
-        SweepReport,
-        SweepResults,
         analyze,
-        explain,
         load_analysis,
-        load_config,
         load_results,
         load_summary,
-        load_sweep,
-        plot_l_nu_vs_tan_theta,
-        plot_lambda_vs_h,
-        plot_mu_of_i,
-        plot_run,
-        plot_run_profiles,
-        plot_snapshot,
-        plot_solid_fraction,
-        plot_sweep,
-        plot_time_series,
-        plot_velocity,
-        render_deck,
         run_point,
-        run_sweep,
-        sweep_series,
-        write_deck,
     )
+    from lammps_heap.config import SimulationConfig, load_config
+    from lammps_heap.deck import explain, render_deck, write_deck
     from lammps_heap.errors import (
         AnalysisError,
         ConfigError,
         DeckError,
+        LammpsHeapError,
         RunDirError,
         RunError,
         RunInProgress,
         StoreError,
     )
+    from lammps_heap.plots import (
+        ProfileSeries,
+        RunFigures,
+        plot_mu_of_i,
+        plot_run,
+        plot_run_profiles,
+        plot_snapshot,
+        plot_solid_fraction,
+        plot_time_series,
+        plot_velocity,
+    )
+    from lammps_heap.rundir import RunSummary
+    from lammps_heap.sweep.execution import SweepReport, run_sweep
+    from lammps_heap.sweep.figures import (
+        plot_l_nu_vs_tan_theta,
+        plot_lambda_vs_h,
+        plot_sweep,
+        sweep_series,
+    )
+    from lammps_heap.sweep.grid import Sweep, load_sweep
+    from lammps_heap.sweep.results import SweepResults
+
+
+def _public_api() -> dict[str, str]:
+    """name -> module of each import under ``if TYPE_CHECKING`` above (this file's
+    syntax tree: 5 ms at import, measured)."""
+    import ast
+
+    with open(__file__, encoding="utf-8") as handle:
+        tree = ast.parse(handle.read())
+    block = next(
+        n for n in tree.body if isinstance(n, ast.If) and ast.unparse(n.test) == "TYPE_CHECKING"
+    )
+    return {
+        alias.name: node.module
+        for node in block.body
+        if isinstance(node, ast.ImportFrom) and node.module
+        for alias in node.names
+    }
+
+
+_API = _public_api()
+__all__ = sorted([*_API, "__version__"])
 
 
 # The subpackages and modules, imported on first use too (``lh.plots.plot_run``).

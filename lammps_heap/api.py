@@ -1,6 +1,7 @@
 """The package from Python: what the command line does, as functions that return objects.
 
-Every name here is re-exported by ``lammps_heap`` (``import lammps_heap as lh``):
+``lammps_heap`` (``import lammps_heap as lh``) re-exports the functions defined here with
+the rest of the public API (its one list: lammps_heap/__init__.py):
 
 - configurations: :func:`load_config` (a TOML file, or the defaults, with overrides),
   :func:`render_deck`, :func:`write_deck`, :func:`explain`;
@@ -39,69 +40,13 @@ from lammps_heap.analysis import (
 )
 from lammps_heap.analysis.measure import SOLID_FRACTION, SOLID_FRACTIONS
 from lammps_heap.config import Overrides, SimulationConfig, load_config
-from lammps_heap.deck import explain, render_deck, write_deck
 from lammps_heap.engine.reporters import default_reporters
-from lammps_heap.errors import ConfigError, LammpsHeapError, RunDirError, RunError
-from lammps_heap.plots import (
-    ProfileSeries,
-    RunFigures,
-    plot_mu_of_i,
-    plot_run,
-    plot_run_profiles,
-    plot_snapshot,
-    plot_solid_fraction,
-    plot_time_series,
-    plot_velocity,
-)
+from lammps_heap.errors import ConfigError, RunDirError, RunError
+from lammps_heap.plots import plot_run
 from lammps_heap.rundir import RunSummary
-from lammps_heap.sweep import (
-    Sweep,
-    SweepReport,
-    SweepResults,
-    load_sweep,
-    plot_l_nu_vs_tan_theta,
-    plot_lambda_vs_h,
-    plot_sweep,
-    run_sweep,
-    sweep_series,
-)
+from lammps_heap.sweep import SweepResults
 
 logger = logging.getLogger(__name__)
-
-__all__ = [
-    "Analysis",
-    "Kernel",
-    "LammpsHeapError",
-    "ProfileSeries",
-    "RunFigures",
-    "RunSummary",
-    "SimulationConfig",
-    "Sweep",
-    "SweepReport",
-    "SweepResults",
-    "analyze",
-    "explain",
-    "load_analysis",
-    "load_config",
-    "load_results",
-    "load_summary",
-    "load_sweep",
-    "plot_l_nu_vs_tan_theta",
-    "plot_lambda_vs_h",
-    "plot_mu_of_i",
-    "plot_run",
-    "plot_run_profiles",
-    "plot_snapshot",
-    "plot_solid_fraction",
-    "plot_sweep",
-    "plot_time_series",
-    "plot_velocity",
-    "render_deck",
-    "run_point",
-    "run_sweep",
-    "sweep_series",
-    "write_deck",
-]
 
 # Run statuses whose run directory holds data worth drawing.
 DRAWN = ("done", "arrested", "not_steady")

@@ -20,6 +20,7 @@ from lammps_heap import cli, rundir
 from lammps_heap import sweep as sw
 from lammps_heap.engine.reporters import ProgressBar, default_reporters
 from lammps_heap.errors import ConfigError, RunDirError
+from lammps_heap.rundir import raw
 from lammps_heap.sweep.grid import SweepAnalysis
 
 from .conftest import TINY
@@ -183,10 +184,10 @@ def test_run_directories_written_before_are_read(summary, tmp_path):
     copy = tmp_path / point.name
     shutil.copytree(point, copy)
     figures = lh.plot_run(copy)
-    # Stores commit no snapshots (grains.dump): a checkout draws the snapshot only where
-    # the run that made it left its dump on the machine.
+    # Stores commit no grains.dump: a checkout draws the snapshot where the run that made
+    # it left its dump on the machine, or from the point's raw archive (rundir.raw).
     names = ["profiles", "time_series"]
-    if (copy / "grains.dump").exists():
+    if (copy / "grains.dump").exists() or (copy / raw.ARCHIVES[rundir.SNAPSHOTS]).exists():
         names.append("snapshot")
     assert {p.name for p in figures.files} == {f"{n}.{e}" for n in names for e in ("png", "pdf")}
     if "snapshot" not in names:
