@@ -7,24 +7,23 @@ Every file a deck writes is a sequence of blocks, one per output step
 
 Readers, and why these:
 
-- per-grain dumps (``dump custom``): MDAnalysis's LAMMPS dump reader
-  (``MDAnalysis.coordinates.LAMMPS.DumpReader``, a declared dependency): the ``lammps``
-  wheel has no dump reader (its ``lammps.formats`` reads logs and ave/chunk files), and
-  MDAnalysis walks the format's frames, box bounds and atoms and sorts the atoms by id.
-  Every column is taken through its ``additional_columns`` (float64, the values as
-  written), not from its ``positions`` and ``velocities``: those are float32 (7
-  significant digits, which would blur the displacement of a creeping grain) and the
-  positions are moved to the box's lower corner (z would no longer be 0 between the
-  sidewalls). Its reader parses each atom line in Python: 38 frames of 400 grains take
-  0.19 s (np.loadtxt took 0.04 s), plus 0.6 s to import MDAnalysis once; a validation
-  point (2670 grains, about 100 frames) about 3 s.
-- ave/chunk and ave/time files: the block splitter below, because a resume needs the raw
-  lines of each block to cut a file back to a step, and the tables are read from those same
-  blocks (``lammps.formats.AvgChunkFile`` would be a second parser of the same format).
-- per-contact dumps (``dump local`` of ``compute property/local`` and ``compute
-  pair/local``, written with output.contacts): the block splitter and one numpy parse of
-  each frame's rows (MDAnalysis reads atoms, not local entries); 150 frames of 2500
-  contacts take about 1 s.
+- every file: the block splitter below, because a resume needs the raw lines of each block
+  to cut a file back to a step (lammps_heap.rundir.checkpoints) and the raw archive keeps
+  dump frames as written (lammps_heap.rundir.raw); the tables are read from those same
+  blocks, so each format has one parser (``lammps.formats.AvgChunkFile`` would be a second
+  one for ave/chunk files).
+- per-grain dumps (``dump custom``) and per-contact dumps (``dump local`` of ``compute
+  property/local`` and ``compute pair/local``, written with output.contacts): the block
+  splitter and one numpy parse of each frame's rows (float64, the values as written; the
+  grains sorted by id). MDAnalysis's LAMMPS ``DumpReader`` (``additional_columns``, its
+  float32 positions being too coarse for a creeping grain) read the grain dumps before;
+  it was dropped for being more than 2x slower (issue 21: keep it if within 2x). Measured
+  on a validation point's snapshots (raw/grains.dump.xz of
+  validation/store/replicas/points/9506c55f0f35 decompressed: 30 frames of 2670 grains,
+  11 columns, 8.6 MB), best of 5 with the other core busy: this reader 0.34 s,
+  MDAnalysis's in a frame loop 0.88 s (2.5x; 0.93 s iterating the reader as
+  AnalysisBase does), plus 0.56 s to import it; both give the same tables, values and
+  dtypes. 150 frames of 2500 contacts take about 1 s.
 - logs: ``lammps.formats.LogFile``, which collects a log's ERROR lines.
 - profile tables (CSV) for ``analyze``: Python's csv module, strictly (:func:`read_profile_table`).
 """
@@ -33,8 +32,7 @@ from __future__ import annotations
 
 import csv
 import math
-import warnings
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -83,19 +81,25 @@ def _ave_chunk_blocks(lines: list[str]) -> Blocks:
     return header, blocks
 
 
+def _dump_frames(lines: Iterable[str]) -> Iterator[tuple[int, list[str]]]:
+    """(step, lines) of each complete frame of a dump (``ITEM: TIMESTEP``, 9 header lines
+    with 3 box bounds, then the number of atoms or entries on the fourth); the first frame
+    cut short (a line without its newline, or the next frame starting early) ends it."""
+    block: list[str] = []
+    size = 0
+    for line in lines:
+        if not line.endswith("\n") or (block and line.startswith("ITEM: TIMESTEP")):
+            return
+        block.append(line)
+        if len(block) == 4:
+            size = 9 + int(line)
+        if len(block) == size:
+            yield int(block[1]), block
+            block, size = [], 0
+
+
 def _dump_blocks(lines: list[str]) -> Blocks:
-    starts = [i for i, line in enumerate(lines) if line.startswith("ITEM: TIMESTEP")]
-    blocks = []
-    for k, start in enumerate(starts):
-        end = starts[k + 1] if k + 1 < len(starts) else len(lines)
-        block = lines[start:end]
-        if len(block) < 4:
-            break
-        n_atoms = int(block[3])
-        if len(block) < 9 + n_atoms:  # 9 header lines (3 box bounds) then the atoms
-            break
-        blocks.append((int(block[1]), block))
-    return [], blocks
+    return [], list(_dump_frames(lines))
 
 
 _BLOCK_READERS = {
@@ -138,51 +142,36 @@ def read_ave_time(path: str | Path) -> pd.DataFrame:
 
 
 # ------------------------------------------------------------------ dumps
-def _dump_columns(path: Path) -> list[str] | None:
-    """The per-atom columns of a dump (its first ``ITEM: ATOMS`` line); None when the file
-    holds no complete header."""
-    with open(path) as handle:
-        for line in handle:
-            if line.startswith("ITEM: ATOMS"):
-                return line.split()[2:]
-    return None
+def _block_values(path: Path, step: int, block: list[str], columns: int) -> np.ndarray:
+    """The rows of a dump frame (after its 9 header lines) as a float array, one row per
+    atom or entry."""
+    rows = block[9:]
+    try:
+        values = np.array(" ".join(rows).split(), dtype=float)
+        return values.reshape(len(rows), columns)
+    except ValueError:
+        raise AnalysisError(
+            f"{path}: step {step} has rows that are not {columns} numbers"
+        ) from None
 
 
 def iter_dump(path: str | Path) -> Iterator[tuple[int, pd.DataFrame]]:
     """Frames of a LAMMPS ``dump custom`` text file: (timestep, table of per-grain columns,
-    in the file's order, one row per grain sorted by id). Read with MDAnalysis (module
-    doc); a last frame cut short by a crash is left out."""
+    in the file's order, one row per grain sorted by id; ids, types and image flags as
+    integers). Read a frame at a time (module doc); a last frame cut short by a crash is
+    left out."""
     path = Path(path)
-    columns = _dump_columns(path) if path.stat().st_size else None
-    if not columns:
-        return
-    from MDAnalysis.coordinates.LAMMPS import DumpReader
-
-    with warnings.catch_warnings():  # MDAnalysis warns about what it does not know here
-        warnings.simplefilter("ignore")
-        reader = DumpReader(
-            str(path), lammps_coordinate_convention="unscaled", additional_columns=columns,
-            convert_units=False,  # LAMMPS lj units as written, not MDAnalysis's A and ps
-            dt=1.0,  # frames are told apart by their step; MDAnalysis's time is unused
-        )  # fmt: skip
-    try:
-        for index in range(reader.n_frames):
-            try:
-                ts = reader[index]
-            except (EOFError, ValueError, IndexError):  # a frame cut short by a crash
-                return
-            yield int(ts.data["step"]), _frame_table(ts, columns)
-    finally:
-        reader.close()
-
-
-def _frame_table(ts: object, columns: list[str]) -> pd.DataFrame:
-    data = ts.data  # type: ignore[attr-defined]
-    frame = pd.DataFrame({name: np.asarray(data[name], dtype=float) for name in columns})
-    for name in _INT_COLUMNS:
-        if name in frame:
-            frame[name] = frame[name].round().astype(int)
-    return frame
+    with open(path) as handle:
+        for step, block in _dump_frames(handle):
+            columns = block[8].split()[2:]
+            values = _block_values(path, step, block, len(columns))
+            if "id" in columns:
+                values = values[np.argsort(values[:, columns.index("id")], kind="stable")]
+            frame = pd.DataFrame(values, columns=columns)
+            for name in _INT_COLUMNS:
+                if name in frame:
+                    frame[name] = frame[name].round().astype(int)
+            yield step, frame
 
 
 def read_dump(path: str | Path) -> list[tuple[int, pd.DataFrame]]:
@@ -211,22 +200,20 @@ CONTACT_COLUMNS = ("id_i", "id_j", "bx", "by", "bz", "fnx", "fny", "fnz", "ftx",
 def iter_contacts(path: str | Path) -> Iterator[tuple[int, pd.DataFrame]]:
     """Frames of a contacts.dump (``dump local``): (timestep, table with
     :data:`CONTACT_COLUMNS`, one row per contact). A last frame cut short is left out."""
-
     path = Path(path)
-    _, blocks = split_blocks(path.read_text(), "dump")
-    for step, block in blocks:
-        names = block[8].split()[2:]
-        if len(names) != 1 + len(CONTACT_COLUMNS):
-            raise AnalysisError(
-                f"{path}: step {step} has columns {names}, not the contact dump's "
-                f"index + {len(CONTACT_COLUMNS)}"
-            )
-        rows = block[9:]
-        values = np.array(" ".join(rows).split(), dtype=float).reshape(len(rows), len(names))
-        frame = pd.DataFrame(values[:, 1:], columns=list(CONTACT_COLUMNS))
-        frame["id_i"] = frame["id_i"].round().astype(np.int64)
-        frame["id_j"] = frame["id_j"].round().astype(np.int64)
-        yield step, frame
+    with open(path) as handle:
+        for step, block in _dump_frames(handle):
+            names = block[8].split()[2:]
+            if len(names) != 1 + len(CONTACT_COLUMNS):
+                raise AnalysisError(
+                    f"{path}: step {step} has columns {names}, not the contact dump's "
+                    f"index + {len(CONTACT_COLUMNS)}"
+                )
+            values = _block_values(path, step, block, len(names))
+            frame = pd.DataFrame(values[:, 1:], columns=list(CONTACT_COLUMNS))
+            frame["id_i"] = frame["id_i"].round().astype(np.int64)
+            frame["id_j"] = frame["id_j"].round().astype(np.int64)
+            yield step, frame
 
 
 def read_contacts(path: str | Path, first_step: int, last_step: int) -> dict[int, pd.DataFrame]:

@@ -40,7 +40,7 @@ def test_the_package_exports_the_api_without_importing_it_all():
         "import sys, lammps_heap as lh\n"
         "c = lh.load_config(None, {'protocol.theta': 40})\n"
         "assert c.protocol.theta == 40.0, c.protocol.theta\n"
-        "assert not {'matplotlib', 'dask', 'MDAnalysis'} & set(sys.modules), sys.modules\n"
+        "assert not {'matplotlib', 'dask'} & set(sys.modules), sys.modules\n"
         "print(sorted(set(lh.__all__) - set(dir(lh))))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
