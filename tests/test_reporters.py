@@ -47,3 +47,16 @@ def test_atomic_writes_have_ordinary_permissions(tmp_path):
     os.umask(umask)
     assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
     assert [p.name for p in tmp_path.iterdir()] == ["x.json"]  # no temporary left behind
+
+
+def test_bars_are_tqdm_autos_text_bars_outside_a_notebook():
+    from tqdm.std import tqdm as text_bar
+
+    from lammps_heap.engine.reporters import notebook_bars, progress_bar
+
+    assert notebook_bars() is False  # pytest is no Jupyter kernel: tqdm.auto says so
+    stream = io.StringIO()
+    bar = progress_bar(total=10, desc="sweep", file=stream, dynamic_ncols=True)
+    bar.update(10)
+    bar.close()
+    assert isinstance(bar, text_bar) and "sweep" in stream.getvalue()

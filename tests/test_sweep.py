@@ -424,3 +424,20 @@ def test_interrupted_sweep_stops_its_points_and_resumes_them(tmp_path, whom):
     summary = rundir.read_json(run_dir / "summary.json")
     assert summary["status"] == "done" and summary["steps"]["final"] == 300_000
     assert json.loads((out / "index.json").read_text())["points"][0]["status"] == "done"
+
+
+def test_results_parquet_is_written_only_where_pyarrow_is_installed(tmp_path, monkeypatch):
+    import importlib.util
+
+    table = pd.DataFrame({"hash": ["a1", "b2"], "phi0": [0.81, 0.83]})
+    results = sw.SweepResults(tmp_path, (), table, pd.DataFrame(), pd.DataFrame())
+    assert "parquet" in results.save()  # the test extra installs pyarrow
+    assert pd.read_parquet(tmp_path / "results.parquet").equals(table)
+    found = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "pyarrow" else found(name, *a)
+    )
+    paths = results.save()
+    # without pyarrow: results.csv alone, and the parquet copy of an earlier save is gone
+    assert "parquet" not in paths and not (tmp_path / "results.parquet").exists()
+    assert pd.read_csv(paths["results"]).equals(table)

@@ -4,8 +4,8 @@ The engine calls every reporter at the start and end of each stage, after each c
 steps, and with one-line messages. Reporters only observe; they never change a run.
 
 Progress bars follow a ``verbose`` argument (:func:`progress_wanted`): True shows them,
-False never, None (the default) on a terminal or in a Jupyter notebook, where tqdm draws
-a widget (``tqdm.auto``).
+False never, None (the default) on a terminal or in a Jupyter notebook. The bars are
+``tqdm.auto``'s, and so is the notebook test: a widget where it draws one.
 """
 
 from __future__ import annotations
@@ -17,34 +17,31 @@ from typing import Any, TextIO
 from lammps_heap import rundir
 
 
-def in_notebook() -> bool:
-    """True inside a Jupyter (IPython kernel) session."""
-    shell = sys.modules.get("IPython")
-    get = getattr(shell, "get_ipython", None) if shell is not None else None
-    ip = get() if get is not None else None
-    return ip is not None and getattr(ip, "kernel", None) is not None
+def notebook_bars() -> bool:
+    """Whether ``tqdm.auto`` draws its bars as notebook widgets here, by its own test (a
+    Jupyter kernel with ipywidgets; not IPython in a terminal, qtconsole or Spyder): it
+    imports ``tqdm.notebook`` for that only."""
+    from tqdm.auto import tqdm
+
+    notebook = sys.modules.get("tqdm.notebook")
+    return notebook is not None and issubclass(tqdm, notebook.tqdm)
 
 
 def progress_wanted(verbose: bool | None, stream: TextIO | None = None) -> bool:
     """Whether to draw progress bars: ``verbose`` when given, else on a terminal (the
-    stream, stderr by default) or in a notebook."""
+    stream, stderr by default) or in a notebook (:func:`notebook_bars`)."""
     if verbose is not None:
         return verbose
     stream = stream or sys.stderr
-    return bool(getattr(stream, "isatty", lambda: False)()) or in_notebook()
+    return bool(getattr(stream, "isatty", lambda: False)()) or notebook_bars()
 
 
 def progress_bar(**kwargs: Any) -> Any:
-    """A tqdm bar: the notebook widget in Jupyter, text on ``file`` elsewhere."""
-    if in_notebook():
-        from tqdm.auto import tqdm
+    """A ``tqdm.auto`` bar: the notebook widget in Jupyter (it writes to the notebook,
+    whatever ``file`` says), text on ``file`` elsewhere."""
+    from tqdm.auto import tqdm
 
-        kwargs.pop("file", None)
-        kwargs.pop("dynamic_ncols", None)
-        return tqdm(**kwargs)
-    from tqdm import tqdm as text_tqdm
-
-    return text_tqdm(**kwargs)
+    return tqdm(**kwargs)
 
 
 class Reporter:

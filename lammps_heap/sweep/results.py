@@ -1,8 +1,9 @@
 """A sweep's results: every finished point analysed, gathered into tables, and the
 straight lines across angles (Camenen & Richard).
 
-- results.csv (and results.parquet): one row per point, each quantity with its standard
-  error and a ``reason`` where it has none;
+- results.csv: one row per point, each quantity with its standard error and a ``reason``
+  where it has none; the same table as results.parquet where pyarrow is installed (an
+  extra: ``pip install 'lammps-heap[parquet]'``; a copy, read by nothing here);
 - results_combined.csv: the replicas of each point combined
   (lammps_heap.analysis.stats.combine_replicas);
 - relations.csv: l_nu vs tan theta and lambda vs h per friction pair
@@ -14,6 +15,7 @@ each point's :class:`~lammps_heap.analysis.Analysis`; the figures take it.
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import math
 import os
@@ -302,18 +304,26 @@ class SweepResults:
         )  # fmt: skip
 
     def save(self) -> dict[str, Path]:
-        """Write results.csv / .parquet, results_combined.csv and relations.csv."""
+        """Write results.csv, results_combined.csv and relations.csv, and results.parquet
+        when pyarrow is installed (else a results.parquet an earlier save left, which
+        would no longer be the table of results.csv, is removed). Returns the paths
+        written, by role."""
         out = self.out
         paths = {
             "results": out / RESULTS_CSV,
-            "parquet": out / RESULTS_PARQUET,
             "combined": out / COMBINED_CSV,
             "relations": out / RELATIONS_CSV,
         }
         rundir.atomic_write_text(paths["results"], self.table.to_csv(index=False))
-        tmp = paths["parquet"].with_name(f".{RESULTS_PARQUET}.tmp")
-        self.table.to_parquet(tmp, index=False)
-        os.replace(tmp, paths["parquet"])
+        parquet = out / RESULTS_PARQUET
+        if importlib.util.find_spec("pyarrow") is not None:
+            tmp = parquet.with_name(f".{RESULTS_PARQUET}.tmp")
+            self.table.to_parquet(tmp, index=False, engine="pyarrow")
+            os.replace(tmp, parquet)
+            paths["parquet"] = parquet
+        elif parquet.exists():
+            parquet.unlink()
+            logger.info("%s: removed (a stale copy: pyarrow is not installed)", parquet)
         rundir.atomic_write_text(paths["combined"], self.combined.to_csv(index=False))
         rundir.atomic_write_text(paths["relations"], self.relations.to_csv(index=False))
         return paths
