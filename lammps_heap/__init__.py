@@ -18,10 +18,11 @@ The public API (lammps_heap.api) is available from here, imported on first use s
 
 from __future__ import annotations
 
-import os
-import sys
 from typing import TYPE_CHECKING, Any
 
+# First: on the command line, importing it defers Ctrl-C until cli.main can answer it.
+from lammps_heap import _interrupt
+from lammps_heap._mpi import preload_mpi
 from lammps_heap._version import __version__
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -119,19 +120,5 @@ def __dir__() -> list[str]:
     return sorted({*globals(), *_API, *_SUBMODULES})
 
 
-def _starting_command_line() -> bool:
-    """True while ``python -m lammps_heap`` or the ``lammps-heap`` script starts."""
-    first = sys.argv[0] if sys.argv else ""
-    return first == "-m" or os.path.basename(first) == "lammps-heap"
-
-
-try:
-    from lammps_heap._mpi import preload_mpi
-
-    # Importing the package makes ``import lammps; lammps.lammps()`` work in this process.
-    preload_mpi()
-except KeyboardInterrupt:  # Ctrl-C while the command starts: exit as cli.main does
-    if not _starting_command_line():
-        raise
-    print("lammps-heap: interrupted", file=sys.stderr)
-    raise SystemExit(130) from None
+# Importing the package makes ``import lammps; lammps.lammps()`` work in this process.
+preload_mpi()

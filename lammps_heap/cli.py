@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
+from lammps_heap import _interrupt
 from lammps_heap._version import __version__
 from lammps_heap.errors import ConfigError, DeckError, LammpsHeapError, RunDirError, RunError
 
@@ -91,6 +92,7 @@ def _load(args: argparse.Namespace):
 def cmd_deck(args: argparse.Namespace) -> int:
     from lammps_heap.deck import explain, render_deck
 
+    _interrupt.working()  # imports done: Ctrl-C stops the command from here on
     config = _load(args)
     deck = render_deck(config)
     if args.explain:
@@ -118,6 +120,7 @@ def _write_output(path: Path, text: str) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from lammps_heap import api
 
+    _interrupt.working()  # imports done: Ctrl-C stops the command from here on
     if args.execute is not None:  # an MPI rank: the parent prepared the run directory
         return _execute_rank(args)
     if args.ranks < 1:
@@ -165,6 +168,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from lammps_heap import analysis as an
     from lammps_heap import api
 
+    _interrupt.working()  # imports done: Ctrl-C stops the command from here on
     if args.width is not None and not args.coarse_grain:
         raise ConfigError("--width", str(args.width), "is the kernel width of --coarse-grain")
     width = an.coarse_grain.DEFAULT_WIDTH if args.width is None else args.width
@@ -183,6 +187,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from lammps_heap import sweep as sw
 
+    _interrupt.working()  # imports done: Ctrl-C stops the command from here on
     sweep = sw.load_sweep(args.sweep, args.overrides)
     out = Path(args.out) if args.out else Path("runs") / Path(args.sweep).stem
     report = sw.run_sweep(
@@ -211,6 +216,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from lammps_heap import rundir
     from lammps_heap import sweep as sw
 
+    _interrupt.working()  # imports done: Ctrl-C stops the command from here on
     out = Path(args.sweep_dir)
     if out.is_dir() and not (out / sw.INDEX).exists() and (out / rundir.CONFIG).exists():
         return _plot_run(out)
@@ -250,6 +256,7 @@ def _plot_run(run_dir: Path) -> int:
 def cmd_crosscheck(args: argparse.Namespace) -> int:
     from lammps_heap.crosscheck import crosscheck_report
 
+    _interrupt.working()  # imports done: Ctrl-C stops the command from here on
     report = crosscheck_report(_load(args))
     sys.stdout.write(report.text(as_json=args.json))
     print(f"lammps-heap: crosscheck: {report.summary()}", file=sys.stderr)
@@ -445,8 +452,10 @@ def _stop_logging(handler: logging.Handler | None) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; every error a user can cause is one line on stderr (exit 2 bad
-    input, 1 a run failed), Ctrl-C at any moment is exit 130 (module doc)."""
+    input, 1 a run failed), Ctrl-C at any moment is exit 130 (module doc; the start:
+    lammps_heap._interrupt)."""
     handler = None
+    previous = _interrupt.defer()  # until the command's imports are done (working())
     try:
         handler = _start_logging(argv)
         parser = build_parser()
@@ -472,8 +481,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("lammps-heap: interrupted", file=sys.stderr)
         return 130
+    except Exception:
+        if not _interrupt.seen():
+            raise
+        # a KeyboardInterrupt that a library turned into its own error
+        print("lammps-heap: interrupted", file=sys.stderr)
+        return 130
     finally:
         _stop_logging(handler)
+        _interrupt.forget()
+        _interrupt.restore(previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -20,7 +20,7 @@ BEGIN, END = "<!-- import graph: begin -->", "<!-- import graph: end -->"
 # Lower layers first; a module may import only from its own component or a lower layer.
 # The first FOUNDATIONS layers are the foundations: everything may use them.
 LAYERS = (
-    ("errors", "_version", "_children"),
+    ("errors", "_version", "_children", "_interrupt"),
     ("_mpi",),  # MPI launching uses _children's parent-death signal
     ("config", "outputs"),
     ("deck", "session"),
@@ -123,8 +123,8 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 def mermaid() -> str:
     """The component graph as a Mermaid flowchart, layer by layer (top: the entry points).
-    Imports of the foundations (errors, _version, _children, _mpi: everything may use
-    them) are left out of the picture, not out of the checks."""
+    Imports of the foundations (errors, _version, _children, _interrupt, _mpi: everything
+    may use them) are left out of the picture, not out of the checks."""
     graph = {
         source: {t for t in targets if LAYER[t] >= FOUNDATIONS}
         for source, targets in component_graph().items()

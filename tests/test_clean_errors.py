@@ -379,23 +379,32 @@ def test_bad_input_through_the_real_command_line(bad):
         assert "Traceback" not in result.stderr
 
 
-# From 0.15 s on the package's own code runs (imports, the lock, the deck, LAMMPS); the
-# first few tens of milliseconds are the interpreter's start-up, before any of it.
+# From about 0.1 s on the package's own code runs (its imports, the lock, the deck, LAMMPS);
+# before that is the interpreter's start-up, which no code of ours can answer (measured:
+# a KeyboardInterrupt traceback from runpy or site in 2 of 200 starts at 0.08-0.17 s; none
+# in 250 at 0.15-0.4 s: lammps_heap._interrupt).
 @pytest.mark.parametrize("delay", [0.15, 0.3, 0.5, 0.8])
 def test_ctrl_c_in_the_first_fraction_of_a_second_is_a_clean_exit(tmp_path, delay):
+    out = tmp_path / "r"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "lammps_heap", "run", str(TINY), "--out", str(tmp_path / "r"),
-         "--quiet"],
+        [sys.executable, "-m", "lammps_heap", "run", str(TINY), "--out", str(out), "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    assert "Traceback" not in err, err
-    # killed by the signal before Python could handle it, or a clean "interrupted"
-    assert proc.returncode in (130, -signal.SIGINT), (proc.returncode, err)
-    if (tmp_path / "r" / "summary.json").exists():
-        assert rundir.read_json(tmp_path / "r" / "summary.json")["status"] == "interrupted"
+    # clean: exit 130 and one line saying so (after the configuration's warnings, if it
+    # got that far), no traceback
+    assert proc.returncode == 130, (proc.returncode, err)
+    lines = [line for line in err.splitlines() if not line.startswith("lammps-heap: warning:")]
+    assert lines == ["lammps-heap: interrupted"], err
+    # and the run directory, if it was made, holds nothing half done: no live lock, and
+    # nothing run (pending) or a run that resumes (interrupted; summary.json says so)
+    if out.exists():
+        found = rundir.inspect(out)
+        assert found.status in ("pending", "interrupted"), found
+        summary = rundir.read_json(out / "summary.json")
+        assert summary is None or summary["status"] == "interrupted"
 
 
 @pytest.mark.lammps
