@@ -228,9 +228,21 @@ def test_lambda_top_reads_the_first_two_decades_below_the_flow(tmp_path, capsys)
 
 
 def test_creep_window_override_reaches_the_fit():
-    table = _synthetic_table(np.random.default_rng(1))
-    result = analyze_table(table, creep_window=(4.0, 12.0))
-    assert result.creep.window == (4.0, 12.0)
+    # Creep with lambda = 8 d deep down and 2 d in its top three decades (below and above
+    # y = 16.2 d: conftest.two_exponential_creep): the window given is the one fitted,
+    # and only its bins are: lambda is the one of that part of the profile, exactly (no
+    # noise), where the longest-run reading mixes the two.
+    y = np.arange(0.25, 45, 0.5)
+    v = two_exponential_creep(y)
+    phi = fits.tanh_profile(y, 0.85, 40.0, 1.5)
+    table = pd.DataFrame({"y": y, "phi": phi, "vx": v, "vx_err": 0.02 * v})
+    longest = analyze_table(table).value("lambda")
+    assert 2.5 < longest < 7.5
+    for window, expected in (((4.0, 14.0), 8.0), ((18.0, 28.0), 2.0)):
+        result = analyze_table(table, creep_window=window)
+        assert result.creep.window == window
+        assert result.creep.n_points == 20  # the bins with centres inside the window
+        assert result.value("lambda") == pytest.approx(expected, rel=1e-9)
 
 
 def _moving_frames(with_images: bool, speed_of_y, n_frames=11, dt_steps=1000, length=10.0):

@@ -203,11 +203,17 @@ def test_a_sweep_store_written_before_is_read(tmp_path):
         copy = tmp_path / store.name
         shutil.copytree(store, copy)
         index = sw.read_index(copy)
-        assert index["points"]
+        done = [e for e in index["points"] if e["status"] == "done"]
+        assert done, f"{store.name}: no finished point to read"
         for entry in index["points"]:
             point = copy / entry["dir"]
-            if not (point / "analysis.json").exists():
+            if entry["status"] != "done":
+                # unfinished when the store was committed (interrupted, pending, queued,
+                # running): no analysis, and read as not done
+                assert not (point / "analysis.json").exists(), entry["dir"]
+                assert sw.stored_status(point) != "done", entry["dir"]
                 continue
+            assert (point / "analysis.json").exists(), entry["dir"]
             (point / "analysis.json").touch()  # newer than summary.json, as the sweep left it
             assert sw.stored_status(point) == "done"
             stored = json.loads((point / "analysis.json").read_text())

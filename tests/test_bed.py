@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from lammps_heap.engine.bed import bed_coverage
+from lammps_heap.outputs import read_dump
 
 from .conftest import TINY
 
@@ -60,8 +61,11 @@ def test_no_grain_falls_through_a_bed_with_holes(tmp_path, seed):
     assert summary["status"] == "done"
     bed = summary["bed"]
     assert bed["grains"] + bed["mobile"] == 120
-    assert bed["largest_gap"] >= 0
-    assert bed["floor_holes"] >= 0
-    # Every grain is still in the box above the floor at the end.
-    final = (out / "final.dump").read_text().splitlines()
-    assert int(final[3]) == 120
+    # Both seeds glue a bed with holes down to the floor (measured: 2 bed grains, gaps of
+    # 7.1 and 5.7 d, 2 holes each), so the floor is what catches the grains.
+    assert bed["floor_holes"] >= 1
+    # Every grain is still in the box at the end, none below the floor (by more than an
+    # overlap: F/k_n is ~1e-5 d here).
+    ((_, final),) = read_dump(out / "final.dump")
+    assert len(final) == 120
+    assert (final["y"] - final["radius"] > -1e-3).all()

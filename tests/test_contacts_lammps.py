@@ -4,6 +4,8 @@ to each grain's total force, for both kernels (pair granular and gran/hooke/hist
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -105,10 +107,28 @@ def test_analyze_coarse_grain_gives_the_same_fits_side_by_side_and_stores_them(
         assert key in cg_doc and key in doc  # the same headline numbers on both sides
     for key in ("momentum_balance_per_bin", "binned_momentum_balance_per_bin"):
         assert cg_doc[key]["smooth"] == 0.0 and cg_doc[key]["residual_xy"] is not None
-    # the bulk disc fraction is the same quantity either way
-    # the coarse-grained phi is the projected disc sum's (the binned fit takes the
-    # mid-plane section by default)
-    assert cg_doc["phi0"]["value"] == pytest.approx(doc["phi0_projected"]["value"], abs=0.03)
+    # The same fits of the same pile: the coarse-grained phi is the projected disc sum's,
+    # so its tanh fit is compared with the binned one of that reading (the binned
+    # headline takes the mid-plane section by default). The bulk disc fraction is the
+    # same quantity either way (measured 1.6e-5 apart; within half the binned error,
+    # 0.011). The kernel (w = 0.4 d) widens the interface: y0, l_nu and h within three
+    # combined standard errors (measured 0.2, 1.2 and 1.2 of them).
+    binned = doc["fits"]["solid_fraction_projected"]
+    assert cg_doc["phi0"]["value"] == pytest.approx(binned["phi0"]["value"], abs=0.005)
+    assert cg_doc["phi0"]["value"] == pytest.approx(doc["phi0_projected"]["value"], abs=0.005)
+    for key in ("y0", "l_nu", "h"):
+        errors = (cg_doc[key]["stderr"], binned[key]["stderr"])
+        tolerance = 3 * math.hypot(*errors)
+        assert abs(cg_doc[key]["value"] - binned[key]["value"]) < tolerance, key
+    # where the flow stops (V_x a tenth of its surface value): within a bin (0.5 d)
+    assert abs(cg_doc["h_velocity"]["value"] - doc["h_velocity"]["value"]) < 0.5
+    # the tiny pile has no creep zone: neither side fits lambda, for the same reason
+    assert cg_doc["lambda"]["value"] is None and doc["lambda"]["value"] is None
+    assert cg_doc["lambda"]["reason"] == doc["lambda"]["reason"]
+    # (mu(I): its 3-4 flowing bins leave I0 unconstrained in the kernel profile; not
+    # compared.) The stresses carry the weight on both sides, within 5 % in the bulk.
+    for side in (cg_doc, doc):
+        assert abs(side["momentum_balance"]["mean_ratio_yy"] - 1) < 0.05
     stored = lh.load_analysis(contact_run_dir)
     assert stored.coarse is not None and stored.coarse.kernel == lh.Kernel("gaussian", 0.4)
     assert stored.coarse.value("phi0") == pytest.approx(cg_doc["phi0"]["value"])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 import os
@@ -196,8 +197,16 @@ def test_help_lists_every_subcommand(capsys):
     with pytest.raises(SystemExit):
         cli.main(["--help"])
     out = capsys.readouterr().out
-    for name in ("deck", "run", "analyze", "sweep", "crosscheck", "plot"):
-        assert name in out
+    # each subcommand the parser has, as an entry of its own (4 spaces in), with its help
+    commands = next(
+        a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction)
+    )
+    listed = re.findall(r"^    (\w+)(?: +(.*))?$", out, re.M)
+    assert [name for name, _ in listed] == list(commands.choices)
+    assert set(commands.choices) == {"deck", "run", "analyze", "sweep", "crosscheck", "plot"}
+    flat = " ".join(out.split())  # the help text as argparse wraps it, rejoined
+    for action in commands._choices_actions:
+        assert f"{action.dest} {action.help}" in flat, action.dest
 
 
 def test_hooke_kernel_sets_one_damping_per_contact_class():

@@ -77,11 +77,16 @@ def test_frozen_bed_of_the_expected_size(tiny_run):
     ((_, final),) = read_dump(workdir / "final.dump")
     speed = final[["vx", "vy", "vz", "omegax", "omegay", "omegaz"]].abs().sum(axis=1)
     bed = final[speed == 0.0]
-    # The bed is the row of grains that touched the floor: between L/d_max (touching
-    # large grains) and L/d_min, give or take grains offset across the gap.
-    length = config.geometry.length
+    # The bed is the row of grains that touched the floor. The gap (1.32 d_max) is too
+    # narrow for two grains abreast (2 d_min = 1.6), so they lie in single file: between
+    # L/d_max and L/d_min of them, their diameters adding up to L to within one grain (a
+    # hole, or two grains overlapping across the gap). Measured: 10 grains, 10.15 d
+    # (equal_mass); 9 grains, 9.24 d (constant_density).
+    length, g = config.geometry.length, config.grains
     assert len(bed) == n_bed
-    assert length / config.grains.d_max * 0.6 <= n_bed <= length / config.grains.d_min * 1.5
+    assert 2 * g.d_min > config.geometry.gap
+    assert length / g.d_max <= n_bed <= length / g.d_min
+    assert abs((2 * bed["radius"]).sum() - length) <= g.d_max
     # Still where it was glued, at the floor, as atom type 2; every mobile grain is type 1.
     assert (bed["y"] - bed["radius"] < config.protocol.bed_tolerance).all()
     assert (bed["type"] == 2).all() and (final[speed > 0]["type"] == 1).all()

@@ -15,7 +15,7 @@ import pytest
 import lammps_heap as lh
 from lammps_heap import cli, engine, rundir
 from lammps_heap.config import load_config
-from lammps_heap.outputs import read_ave_time, split_blocks
+from lammps_heap.outputs import read_ave_time, read_dump, split_blocks
 
 from .conftest import DATA, TINY, wait_for
 
@@ -103,15 +103,22 @@ def test_same_seed_same_numbers_other_seed_other_numbers(straight, tmp_path):
     assert a != b
 
 
-def test_engine_run_matches_plain_lmp(tmp_path):
+@pytest.fixture(scope="module")
+def one_rank(tmp_path_factory) -> Path:
+    """The tiny pile with the fixed protocol, on one rank."""
+    out = tmp_path_factory.mktemp("one_rank") / "run"
+    assert _run_cli(str(TINY), "--out", str(out), "--set", "steady.mode=fixed").returncode == 0
+    return out
+
+
+def test_engine_run_matches_plain_lmp(one_rank, tmp_path):
     # The engine runs the deck in chunks (run N pre no post no): without checkpoints the
     # trajectory is the one a stock `lmp -in deck.lmp` computes, bit for bit. (A
     # checkpoint's write_restart migrates atoms between processors' lists, which reorders
     # force sums: runs with checkpoints agree in statistics, not in bits.)
     from .conftest import run_lmp
 
-    out = tmp_path / "engine"
-    assert _run_cli(str(TINY), "--out", str(out), "--set", "steady.mode=fixed").returncode == 0
+    out = one_rank
     plain = tmp_path / "plain"
     plain.mkdir()
     (plain / "deck.lmp").write_text((out / "deck.lmp").read_text())
@@ -303,7 +310,7 @@ def test_resume_refuses_a_finished_run(straight, capsys):
     assert "holds a finished run" in capsys.readouterr().err
 
 
-def test_two_ranks_run_the_same_protocol(tmp_path):
+def test_two_ranks_run_the_same_protocol(one_rank, tmp_path):
     out = tmp_path / "run"
     result = subprocess.run(
         [sys.executable, "-m", "lammps_heap", "run", str(TINY), "--out", str(out),
@@ -314,10 +321,25 @@ def test_two_ranks_run_the_same_protocol(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "done"
     assert "processors" not in summary
-    assert (
-        "2 by" in (out / "log.lammps").read_text()
-        or "MPI tasks" in (out / "log.lammps").read_text()
-    )
+    assert "2 by" in (out / "log.lammps").read_text()  # LAMMPS split the box over 2 ranks
+    # The protocol of the one-rank run: the same steps, stages, window and blocks, every
+    # grain there. Not the same numbers: the deck draws the diameters with an atom-style
+    # random() whose stream is per rank (measured: other sizes, a bed of 8 grains for 10,
+    # kinetic energy 91 for 86 m g d at step 2000), so only the protocol is compared.
+    ref = json.loads((one_rank / "summary.json").read_text())
+    assert summary["steps"] == ref["steps"]
+    stage_steps = {k: t["steps"] for k, t in summary["timings"]["stages"].items()}
+    assert stage_steps == {k: t["steps"] for k, t in ref["timings"]["stages"].items()}
+    for name, kind in rundir.BLOCK_FILES.items():
+        assert (out / name).exists() == (one_rank / name).exists(), name
+        if (one_rank / name).exists():
+            assert _block_steps(out / name, kind) == _block_steps(one_rank / name, kind), name
+    monitor, _ = rundir.read_monitor(out / "monitor.csv")
+    assert [r["step"] for r in monitor] == [r["step"] for r in rundir.read_monitor(
+        one_rank / "monitor.csv")[0]]  # fmt: skip
+    ((_, final),) = read_dump(out / "final.dump")
+    assert sorted(final["id"]) == list(range(1, 81))
+    assert summary["bed"]["grains"] + summary["bed"]["mobile"] == 80
 
 
 def test_a_pretilted_run_resumed_inside_its_pretilt_ends_as_a_straight_one(tmp_path):

@@ -18,6 +18,9 @@ from lammps_heap.analysis import analyze_run_dir
 from lammps_heap.config import load_config
 
 CONFIG = Path(__file__).parents[1] / "validation" / "reference-34deg.toml"
+RECORDED = (
+    Path(__file__).parents[1] / "validation" / "results" / "reference-34deg" / "analysis.json"
+)
 
 
 @pytest.mark.validate
@@ -27,10 +30,14 @@ def test_reference_point_has_a_steady_surface_flow_over_exponential_creep(tmp_pa
     assert summary["walls"]["mean_grains_on_wall_lo"] > 50
     assert summary["walls"]["mean_grains_on_wall_hi"] > 50
     doc = analyze_run_dir(tmp_path / "run").to_dict()
-    # Bulk disc fraction 0.84-0.87 at a 1.32 d gap (notes), a free surface near the top.
-    assert 0.83 < doc["phi0"]["value"] < 0.89
-    # Creep below the surface flow, lambda of a few d (notes: 2.4 to 3.8 d at 34 degrees).
-    assert 1.5 < doc["lambda"]["value"] < 6.0
+    # The recorded run of this configuration (validation/results/reference-34deg, the same
+    # seed): the bulk disc fraction (projected, as recorded: 0.866 +- 0.003) and lambda
+    # (2.54 +- 0.08 d, window systematic 0.33 d) within three combined standard errors,
+    # lambda's window systematic included (the rule of the claims below); the notes give
+    # 0.84-0.87 and 2.4-3.8 d at 34 degrees.
+    recorded = json.loads(RECORDED.read_text())
+    _agree("phi0_projected", doc, recorded)
+    _agree("lambda", doc, recorded, recorded["lambda_systematic"])
     lo, hi = doc["creep_window"]
     assert hi - lo >= 5.0
     # Stresses and sidewalls account for the weight (bulk means within 5%).
