@@ -63,6 +63,7 @@ def test_covered_fraction_counts_overlaps_once_and_wraps_in_x():
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_reads_the_decks_ave_chunk_file_by_its_header(tiny_run):
     config, out = tiny_run
     chunks = read_ave_chunk(out / "profiles.dat")
@@ -84,6 +85,7 @@ def test_reads_the_decks_ave_chunk_file_by_its_header(tiny_run):
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_run_directory_analysis_text_and_json(tiny_run, capsys):
     _, out = tiny_run
     assert cli.main(["analyze", str(out)]) == 0
@@ -286,6 +288,7 @@ def test_displacement_velocity_recovers_the_grains_speeds_across_the_periodic_bo
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_a_run_packed_to_its_raw_archives_is_analysed_again_to_the_same_numbers(tiny_run, tmp_path):
     import shutil
 
@@ -311,3 +314,24 @@ def test_a_run_packed_to_its_raw_archives_is_analysed_again_to_the_same_numbers(
     (clone / raw.ARCHIVES["profiles.dat"]).write_bytes(b"not xz")
     with pytest.raises(Exception, match="cannot be read"):
         analyze_run_dir(clone)
+
+
+@pytest.mark.slow
+def test_a_committed_point_with_raw_data_is_recomputed_from_a_fresh_clone(tmp_path):
+    # What a fresh clone has of a validation point: its small files and raw/ (LAMMPS's own
+    # profiles.dat and grains.dump are not committed). Its analysis.json comes back.
+    import shutil
+
+    from lammps_heap.analysis import analyze_run_dir
+
+    from .conftest import ROOT
+
+    point = ROOT / "validation/store/replicas/points/9506c55f0f35"
+    committed = json.loads((point / "analysis.json").read_text())
+    ignored = (ROOT / "validation/store/.gitignore").read_text().split("\n")
+    patterns = [line for line in ignored if line and not line.startswith("#")]
+    clone = tmp_path / point.name
+    shutil.copytree(point, clone, ignore=shutil.ignore_patterns(*patterns))
+    assert not (clone / "profiles.dat").exists() and (clone / "raw" / "grains.dump.xz").exists()
+    again = analyze_run_dir(clone, solid_fraction="projected").to_dict()
+    assert {**again, "source": committed["source"]} == committed

@@ -369,6 +369,7 @@ def _cli(*args: str, **kw) -> subprocess.CompletedProcess:
     )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_bad_input_through_the_real_command_line(bad):
     for args in (["deck", str(bad["binary.toml"])], ["sweep", str(bad["a_dir"])],
                  ["analyze", str(bad["ragged.csv"])], ["deck", "--bogus"]):  # fmt: skip
@@ -382,7 +383,8 @@ def test_bad_input_through_the_real_command_line(bad):
 # From about 0.1 s on the package's own code runs (its imports, the lock, the deck, LAMMPS);
 # before that is the interpreter's start-up, which no code of ours can answer (measured:
 # a KeyboardInterrupt traceback from runpy or site in 2 of 200 starts at 0.08-0.17 s; none
-# in 250 at 0.15-0.4 s: lammps_heap._interrupt).
+# in 280 at 0.15-0.8 s: lammps_heap._interrupt).
+@pytest.mark.lammps
 @pytest.mark.parametrize("delay", [0.15, 0.3, 0.5, 0.8])
 def test_ctrl_c_in_the_first_fraction_of_a_second_is_a_clean_exit(tmp_path, delay):
     out = tmp_path / "r"
@@ -408,6 +410,7 @@ def test_ctrl_c_in_the_first_fraction_of_a_second_is_a_clean_exit(tmp_path, dela
 
 
 @pytest.mark.lammps
+@pytest.mark.slow
 def test_sigterm_to_the_parent_of_two_ranks_stops_the_ranks(tmp_path):
     import psutil
 

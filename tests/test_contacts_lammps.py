@@ -46,6 +46,7 @@ def _residuals(config, snapshot, forces):
     return np.abs(total - predicted)[mobile].max(axis=1), np.abs(total[mobile]).max()
 
 
+@pytest.mark.slow
 def test_dumped_contact_forces_sum_to_each_grains_total_force(contact_run):
     config, snapshots, contacts = contact_run
     m = config.material
@@ -89,6 +90,7 @@ def contact_run_dir(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_analyze_coarse_grain_gives_the_same_fits_side_by_side_and_stores_them(
     contact_run_dir, capsys
 ):
@@ -137,9 +139,10 @@ def test_analyze_coarse_grain_gives_the_same_fits_side_by_side_and_stores_them(
     assert cli.main(["analyze", str(contact_run_dir), "--coarse-grain"]) == 0
     report = capsys.readouterr().out
     assert "coarse-grained profiles: gaussian kernel, w = 0.5 d, 10 frames" in report
-    assert "per depth, xy" in report
+    assert "per height, xy" in report
 
 
+@pytest.mark.slow
 def test_coarse_grain_of_a_run_without_contacts_says_what_is_missing(contact_run_dir, tmp_path):
     import shutil
 

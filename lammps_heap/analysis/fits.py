@@ -37,7 +37,7 @@ import numpy as np
 from scipy import optimize
 
 # Window rules (docs, "Fits").
-BED_LAYERS = 1.5  # d: points below this depth belong to the glued bed row and its contacts
+BED_LAYERS = 1.5  # d: points below this height belong to the glued bed row and its contacts
 CREEP_TOP_FRACTION = 0.02  # creep zone: V_x below this fraction of V_x at the free surface
 NOISE_FLOOR_SIGMAS = 2.0  # ... and V_x at least this many standard errors above zero
 FLOWING_FRACTION = 0.1  # flowing layer by velocity: V_x above this fraction of its top value
@@ -223,9 +223,10 @@ def weighted_line(
     return Line(float(a), float(b), cov, chi2_stated, len(x), absolute, s)
 
 
-def _curve_fit(name, model, x, y, err, p0, bounds, names, window) -> FitResult:
+def _curve_fit(name, model, x, y, err, p0, bounds, names, window, scatter=True) -> FitResult:
     """scipy's curve_fit under the error rule (module doc): the stated errors widened by
-    the scatter s that brings chi^2/dof to 1, taken as absolute."""
+    the scatter s that brings chi^2/dof to 1, taken as absolute (``scatter=False``: the
+    stated errors as they are, for intermediate fits)."""
     sigma, absolute = _errors(err, len(x))
     dof = max(1, len(x) - len(p0))
 
@@ -247,7 +248,7 @@ def _curve_fit(name, model, x, y, err, p0, bounds, names, window) -> FitResult:
         return float(np.sum(((y - model(x, *popt)) / widened(sigma, s)) ** 2))
 
     s = 0.0
-    if sigma is not None:
+    if sigma is not None and (scatter or not np.all(sigma > 0)):
         s = scatter_for(chi2_at, dof, float(np.std(y)) or 1.0)
     try:
         popt, pcov = run(s)
@@ -343,7 +344,7 @@ def flowing_thickness(
     y: np.ndarray, vx: np.ndarray, y_surface: float, fraction: float = FLOWING_FRACTION
 ) -> FitResult:
     """Thickness of the flowing layer read from V_x: h_v = y_surface - y_c, where y_c is the
-    highest depth below the surface at which V_x falls below ``fraction`` (0.1) of V_x at
+    highest bin below the surface at which V_x falls below ``fraction`` (0.1) of V_x at
     the surface y_surface (the y0 of the tanh fit). A rule, not a fit: no error bar."""
     y, vx = _clean(y, vx)
     if len(y) < MIN_POINTS:
@@ -540,7 +541,7 @@ def fit_creep(
 
 @dataclass(frozen=True)
 class LocalDecay:
-    """The local decay length of V_x against depth: ell(y) = 1 / (d ln V_x / dy), in d.
+    """The local decay length of V_x against the height y: ell(y) = 1 / (d ln V_x / dy), in d.
 
     y: the centres of the bins where it could be measured; length, length_err: ell and
     its standard error; span: the width of the sliding window (d) over which
@@ -559,8 +560,8 @@ def local_decay_length(
 ) -> LocalDecay:
     """ell(y) = 1 / (d ln V_x/dy) from weighted straight-line fits of ln V_x (errors
     sigma_V/V) over a sliding window of ``span`` d centred on each bin. A single
-    exponential V_x ~ exp(y/lambda) gives ell = lambda at every depth; a creep profile
-    that is not one exponential shows ell drifting with depth (shared/notes/physics.md:
+    exponential V_x ~ exp(y/lambda) gives ell = lambda at every height; a creep profile
+    that is not one exponential shows ell drifting with height (shared/notes/physics.md:
     on the 34-degree reference point ell grows towards the flowing layer)."""
     y, vx = np.asarray(y, float), np.asarray(vx, float)
     err = None if vx_err is None else np.asarray(vx_err, float)
@@ -676,23 +677,30 @@ def fit_mu_of_i(
         return _failed("mu_of_i", "I spans less than a factor 3: mu(I) is not constrained",
                        len(i), window)  # fmt: skip
 
-    def fit(sigma: np.ndarray | None) -> FitResult:
+    def fit(sigma: np.ndarray | None, scatter: bool = True) -> FitResult:
         # mu_s, dmu = mu_2 - mu_s >= 0 and I0: mu(I) may not decrease with I.
         return _curve_fit(
             "mu_of_i", lambda x, ms, dm, i0: mu_of_i(x, ms, ms + dm, i0), i, m, sigma,
             p0=(float(m.min()), max(0.05, float(np.ptp(m))), float(np.median(i))),
             bounds=([0, 0, 1e-6], [5, 10, 1e3]), names=("mu_s", "dmu", "I0"), window=window,
+            scatter=scatter,
         )  # fmt: skip
 
-    result = fit(err)
-    if result.ok and err is not None and i_err is not None:
-        for _ in range(3):
-            dmu, i0 = result["dmu"].value, result["I0"].value
-            slope = dmu * i0 / (i0 + i) ** 2
-            refit = fit(np.sqrt(err**2 + (slope * i_err) ** 2))
-            if not refit.ok:
-                break
-            result = refit
+    if err is None or i_err is None:
+        return _mu_2_of(fit(err))
+    # the effective variances settle on the stated errors; the rule is applied once, last
+    result, sigma = fit(err, scatter=False), err
+    for _ in range(3):
+        if not result.ok:
+            break
+        dmu, i0 = result["dmu"].value, result["I0"].value
+        sigma = np.sqrt(err**2 + (dmu * i0 / (i0 + i) ** 2 * i_err) ** 2)
+        result = fit(sigma, scatter=False)
+    return _mu_2_of(fit(sigma))
+
+
+def _mu_2_of(result: FitResult) -> FitResult:
+    """mu_2 = mu_s + dmu with its error from the covariance, in place of dmu."""
     if result.ok:
         c = result.covariance
         assert c is not None  # an ok fit has its covariance

@@ -290,7 +290,7 @@ class Analysis(FitAccess):
         out["window"] = list(self.window) if self.window else None
         out["n_blocks"], out["n_snapshots"] = self.n_blocks, self.n_snapshots
         out["notes"] = list(self.notes)
-        return json.loads(json.dumps(out, default=_num))
+        return _strict(json.loads(json.dumps(out, default=_num)))
 
 
 def _headline(a: Analysis | CoarseAnalysis) -> dict[str, Any]:
@@ -384,11 +384,11 @@ class CoarseAnalysis(FitAccess):
     """The paper's fits on kernel coarse-grained profiles (lammps_heap.analysis.coarse_grain)
     of a run's averaging window, made beside the binned ones (``Analysis.coarse``).
 
-    ``profiles``: one row per depth (the binned profiles' y), the binned profiles' column
+    ``profiles``: one row per height (the binned profiles' y), the binned profiles' column
     names (phi_projected, vx, sigma_xy, mu, inertial_number, ...) with their errors.
     ``balance``: the momentum balance of the coarse-grained stresses, smoothed over 2 d as
     the binned one; ``balance_per_bin`` and ``binned_balance_per_bin``: both without any
-    smoothing (depth by depth), over the same range (bed layers to the binned y0).
+    smoothing (bin by bin), over the same range (bed layers to the binned y0).
     ``seconds``: the time the coarse graining took (frames and contacts per second).
     """
 
@@ -456,6 +456,18 @@ class CoarseAnalysis(FitAccess):
 def _num(x: Any) -> Any:
     x = float(x)
     return x if math.isfinite(x) else None
+
+
+def _strict(doc: Any) -> Any:
+    """The document with every NaN or infinity as null: analysis.json is strict JSON (a
+    reader other than Python's, jq or a browser, refuses NaN)."""
+    if isinstance(doc, dict):
+        return {k: _strict(v) for k, v in doc.items()}
+    if isinstance(doc, list):
+        return [_strict(v) for v in doc]
+    if isinstance(doc, float) and not math.isfinite(doc):
+        return None
+    return doc
 
 
 def _float(x: Any) -> float:
