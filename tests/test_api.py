@@ -213,19 +213,19 @@ def test_a_sweep_store_written_before_is_read(tmp_path):
         copy = tmp_path / store.name
         shutil.copytree(store, copy)
         index = sw.read_index(copy)
-        done = [e for e in index["points"] if e["status"] == "done"]
-        assert done, f"{store.name}: no finished point to read"
+        # The directories are the truth (an index committed mid-sweep says "running" of a
+        # point that has finished since): every finished point is read, each store has
+        # one, and an unfinished one (interrupted, pending, queued) has no analysis.
+        finished = 0
         for entry in index["points"]:
             point = copy / entry["dir"]
-            if entry["status"] != "done":
-                # unfinished when the store was committed (interrupted, pending, queued,
-                # running): no analysis, and read as not done
+            if rundir.inspect(point, verify=False).status != "done":
                 assert not (point / "analysis.json").exists(), entry["dir"]
-                assert sw.stored_status(point) != "done", entry["dir"]
                 continue
+            finished += 1
             assert (point / "analysis.json").exists(), entry["dir"]
             (point / "analysis.json").touch()  # newer than summary.json, as the sweep left it
-            assert sw.stored_status(point) == "done"
+            assert sw.stored_status(point) == "done", entry["dir"]
             stored = json.loads((point / "analysis.json").read_text())
             # the validation study fits the projected disc sum (its sweep files say so)
             analysis, reason = sw.analyse_point(point, SweepAnalysis(solid_fraction="projected"))
@@ -237,6 +237,7 @@ def test_a_sweep_store_written_before_is_read(tmp_path):
             assert analysis.schema == 2 and analysis.estimate("lambda_below_h") is not None
             assert any("refitted from profiles.csv" in n for n in analysis.notes)
             assert abs(analysis.value("y0") - stored["y0"]["value"]) < 1.0
+        assert finished, f"{store.name}: no finished point to read"
 
 
 # ------------------------------------------------------------------------- as a user would
