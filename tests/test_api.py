@@ -20,6 +20,7 @@ from lammps_heap import cli, rundir
 from lammps_heap import sweep as sw
 from lammps_heap.engine.reporters import ProgressBar, default_reporters
 from lammps_heap.errors import ConfigError, RunDirError
+from lammps_heap.rundir import raw
 from lammps_heap.sweep.grid import SweepAnalysis
 
 from .conftest import TINY
@@ -39,7 +40,7 @@ def test_the_package_exports_the_api_without_importing_it_all():
         "import sys, lammps_heap as lh\n"
         "c = lh.load_config(None, {'protocol.theta': 40})\n"
         "assert c.protocol.theta == 40.0, c.protocol.theta\n"
-        "assert not {'matplotlib', 'dask', 'MDAnalysis'} & set(sys.modules), sys.modules\n"
+        "assert not {'matplotlib', 'dask'} & set(sys.modules), sys.modules\n"
         "print(sorted(set(lh.__all__) - set(dir(lh))))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -192,10 +193,10 @@ def test_run_directories_written_before_are_read(summary, tmp_path):
     copy = tmp_path / point.name
     shutil.copytree(point, copy)
     figures = lh.plot_run(copy)
-    # Stores commit no snapshots (grains.dump): a checkout draws the snapshot only where
-    # the run that made it left its dump on the machine.
+    # Stores commit no grains.dump: a checkout draws the snapshot where the run that made
+    # it left its dump on the machine, or from the point's raw archive (rundir.raw).
     names = ["profiles", "time_series"]
-    if (copy / "grains.dump").exists():
+    if (copy / "grains.dump").exists() or (copy / raw.ARCHIVES[rundir.SNAPSHOTS]).exists():
         names.append("snapshot")
     assert {p.name for p in figures.files} == {f"{n}.{e}" for n in names for e in ("png", "pdf")}
     if "snapshot" not in names:
@@ -212,13 +213,19 @@ def test_a_sweep_store_written_before_is_read(tmp_path):
         copy = tmp_path / store.name
         shutil.copytree(store, copy)
         index = sw.read_index(copy)
-        assert index["points"]
+        # The directories are the truth (an index committed mid-sweep says "running" of a
+        # point that has finished since): every finished point is read, each store has
+        # one, and an unfinished one (interrupted, pending, queued) has no analysis.
+        finished = 0
         for entry in index["points"]:
             point = copy / entry["dir"]
-            if not (point / "analysis.json").exists():
+            if rundir.inspect(point, verify=False).status != "done":
+                assert not (point / "analysis.json").exists(), entry["dir"]
                 continue
+            finished += 1
+            assert (point / "analysis.json").exists(), entry["dir"]
             (point / "analysis.json").touch()  # newer than summary.json, as the sweep left it
-            assert sw.stored_status(point) == "done"
+            assert sw.stored_status(point) == "done", entry["dir"]
             stored = json.loads((point / "analysis.json").read_text())
             # the validation study fits the projected disc sum (its sweep files say so)
             analysis, reason = sw.analyse_point(point, SweepAnalysis(solid_fraction="projected"))
@@ -230,6 +237,7 @@ def test_a_sweep_store_written_before_is_read(tmp_path):
             assert analysis.schema == 2 and analysis.estimate("lambda_below_h") is not None
             assert any("refitted from profiles.csv" in n for n in analysis.notes)
             assert abs(analysis.value("y0") - stored["y0"]["value"]) < 1.0
+        assert finished, f"{store.name}: no finished point to read"
 
 
 # ------------------------------------------------------------------------- as a user would

@@ -22,7 +22,10 @@ pytestmark = pytest.mark.lammps
 
 @pytest.fixture(scope="module", params=["equal_mass", "constant_density"])
 def tiny_run(request, tmp_path_factory):
-    config = load_config(TINY, [f"material.mass_model={request.param}"])
+    # restart_every on: a hand run's only restarts are the deck's own (restart.a/b.lmp)
+    config = load_config(
+        TINY, [f"material.mass_model={request.param}", "protocol.restart_every=10000"]
+    )
     workdir = tmp_path_factory.mktemp(request.param)
     deck = write_deck(config, workdir / "deck.lmp")
     result = run_lmp(deck, workdir)
@@ -41,6 +44,8 @@ def test_deck_runs_to_the_end(tiny_run):
         "final.dump",
         "final.restart",
         "log.lammps",
+        "restart.a.lmp",
+        "restart.b.lmp",
     ):
         assert (workdir / name).stat().st_size > 0, name
 
@@ -72,11 +77,16 @@ def test_frozen_bed_of_the_expected_size(tiny_run):
     ((_, final),) = read_dump(workdir / "final.dump")
     speed = final[["vx", "vy", "vz", "omegax", "omegay", "omegaz"]].abs().sum(axis=1)
     bed = final[speed == 0.0]
-    # The bed is the row of grains that touched the floor: between L/d_max (touching
-    # large grains) and L/d_min, give or take grains offset across the gap.
-    length = config.geometry.length
+    # The bed is the row of grains that touched the floor. The gap (1.32 d_max) is too
+    # narrow for two grains abreast (2 d_min = 1.6), so they lie in single file: between
+    # L/d_max and L/d_min of them, their diameters adding up to L to within one grain (a
+    # hole, or two grains overlapping across the gap). Measured: 10 grains, 10.15 d
+    # (equal_mass); 9 grains, 9.24 d (constant_density).
+    length, g = config.geometry.length, config.grains
     assert len(bed) == n_bed
-    assert length / config.grains.d_max * 0.6 <= n_bed <= length / config.grains.d_min * 1.5
+    assert 2 * g.d_min > config.geometry.gap
+    assert length / g.d_max <= n_bed <= length / g.d_min
+    assert abs((2 * bed["radius"]).sum() - length) <= g.d_max
     # Still where it was glued, at the floor, as atom type 2; every mobile grain is type 1.
     assert (bed["y"] - bed["radius"] < config.protocol.bed_tolerance).all()
     assert (bed["type"] == 2).all() and (final[speed > 0]["type"] == 1).all()

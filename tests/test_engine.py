@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import lammps_heap as lh
 from lammps_heap import cli, engine, rundir
 from lammps_heap.config import load_config
-from lammps_heap.outputs import read_ave_time, split_blocks
+from lammps_heap.outputs import read_ave_time, read_dump, split_blocks
 
 from .conftest import DATA, TINY, wait_for
 
@@ -58,6 +59,10 @@ def test_complete_run_leaves_every_file(straight):
         "final_restart",
     ):
         assert (straight / summary["outputs"][key]).stat().st_size > 0, key
+    # restart_every = 20000: the engine's checkpoints, not the deck's restart files (each
+    # restart is written once; a hand run writes restart.a/b.lmp, test_deck_lammps.py)
+    assert len(list(straight.glob("checkpoint.*.restart"))) == rundir.CHECKPOINTS_KEPT
+    assert not [n for n in rundir.HAND_RESTARTS if (straight / n).exists()]
     assert summary["steps"]["averaging_window"] == [200_000, 300_000]
     assert summary["steps"]["final"] == 300_000
     assert summary["timings"]["steps_per_s"] > 0
@@ -128,16 +133,23 @@ def test_same_seed_same_numbers_other_seed_other_numbers(straight, tmp_path):
     assert a != b
 
 
+@pytest.fixture(scope="module")
+def one_rank(tmp_path_factory) -> Path:
+    """The tiny pile with the fixed protocol, on one rank."""
+    out = tmp_path_factory.mktemp("one_rank") / "run"
+    assert _run_cli(str(TINY), "--out", str(out), "--set", "steady.mode=fixed").returncode == 0
+    return out
+
+
 @pytest.mark.slow
-def test_engine_run_matches_plain_lmp(tmp_path):
+def test_engine_run_matches_plain_lmp(one_rank, tmp_path):
     # The engine runs the deck in chunks (run N pre no post no): without checkpoints the
     # trajectory is the one a stock `lmp -in deck.lmp` computes, bit for bit. (A
     # checkpoint's write_restart migrates atoms between processors' lists, which reorders
     # force sums: runs with checkpoints agree in statistics, not in bits.)
     from .conftest import run_lmp
 
-    out = tmp_path / "engine"
-    assert _run_cli(str(TINY), "--out", str(out), "--set", "steady.mode=fixed").returncode == 0
+    out = one_rank
     plain = tmp_path / "plain"
     plain.mkdir()
     (plain / "deck.lmp").write_text((out / "deck.lmp").read_text())
@@ -253,7 +265,7 @@ def test_a_pile_still_moving_after_the_settle_fails_instead_of_being_tilted(stra
 
 def test_broken_deck_fails_cleanly_in_process(tmp_path):
     config = load_config(TINY)
-    engine.prepare_run_dir(config, tmp_path, force=False)
+    rundir.prepare_run_dir(config, tmp_path, force=False)
     deck = (tmp_path / "deck.lmp").read_text()
     # whatever the kernel (pair_style granular, or hybrid gran/hooke/history)
     broken = re.sub(r"^pair_style\s+\S+", "pair_style no_such_style", deck, count=1, flags=re.M)
@@ -338,7 +350,7 @@ def test_resume_refuses_a_finished_run(straight, capsys):
 
 
 @pytest.mark.slow
-def test_two_ranks_run_the_same_protocol(tmp_path):
+def test_two_ranks_run_the_same_protocol(one_rank, tmp_path):
     out = tmp_path / "run"
     result = subprocess.run(
         [sys.executable, "-m", "lammps_heap", "run", str(TINY), "--out", str(out),
@@ -349,10 +361,25 @@ def test_two_ranks_run_the_same_protocol(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "done"
     assert "processors" not in summary
-    assert (
-        "2 by" in (out / "log.lammps").read_text()
-        or "MPI tasks" in (out / "log.lammps").read_text()
-    )
+    assert "2 by" in (out / "log.lammps").read_text()  # LAMMPS split the box over 2 ranks
+    # The protocol of the one-rank run: the same steps, stages, window and blocks, every
+    # grain there. Not the same numbers: the deck draws the diameters with an atom-style
+    # random() whose stream is per rank (measured: other sizes, a bed of 8 grains for 10,
+    # kinetic energy 91 for 86 m g d at step 2000), so only the protocol is compared.
+    ref = json.loads((one_rank / "summary.json").read_text())
+    assert summary["steps"] == ref["steps"]
+    stage_steps = {k: t["steps"] for k, t in summary["timings"]["stages"].items()}
+    assert stage_steps == {k: t["steps"] for k, t in ref["timings"]["stages"].items()}
+    for name, kind in rundir.BLOCK_FILES.items():
+        assert (out / name).exists() == (one_rank / name).exists(), name
+        if (one_rank / name).exists():
+            assert _block_steps(out / name, kind) == _block_steps(one_rank / name, kind), name
+    monitor, _ = rundir.read_monitor(out / "monitor.csv")
+    assert [r["step"] for r in monitor] == [r["step"] for r in rundir.read_monitor(
+        one_rank / "monitor.csv")[0]]  # fmt: skip
+    ((_, final),) = read_dump(out / "final.dump")
+    assert sorted(final["id"]) == list(range(1, 81))
+    assert summary["bed"]["grains"] + summary["bed"]["mobile"] == 80
 
 
 @pytest.mark.slow
@@ -412,7 +439,7 @@ def test_averaging_stops_once_phi0_h_and_lambda_reach_the_target_precision(tmp_p
     settings = ["steady.mode=fixed", "protocol.average_steps=60000",
                 "steady.min_average_steps=20000"]  # fmt: skip
     strict = load_config(RESUME, [*settings, "steady.target_rel_error=0.05"])
-    summary = engine.run_point(strict, tmp_path / "strict", quiet=True)
+    summary = lh.run_point(strict, tmp_path / "strict", verbose=False, figures=False)
     assert summary["steps"]["averaging_window"] == [200_000, 260_000]
     assert not summary["steps"]["stopped_at_target_precision"]
     log = (tmp_path / "strict" / "run.log").read_text()
@@ -425,7 +452,7 @@ def test_averaging_stops_once_phi0_h_and_lambda_reach_the_target_precision(tmp_p
         return dict.fromkeys(analysis.PRECISION_QUANTITIES, 0.01)
 
     monkeypatch.setattr(analysis, "precision", met)
-    summary = engine.run_point(strict, tmp_path / "loose", quiet=True)
+    summary = lh.run_point(strict, tmp_path / "loose", verbose=False, figures=False)
     assert seen == [(200_000, 220_000)]
     assert summary["steps"]["averaging_window"] == [200_000, 220_000]
     assert summary["steps"]["stopped_at_target_precision"]

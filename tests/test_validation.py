@@ -13,27 +13,35 @@ from pathlib import Path
 
 import pytest
 
-from lammps_heap import engine
+import lammps_heap as lh
 from lammps_heap.analysis import analyze_run_dir
 from lammps_heap.config import load_config
 
 CONFIG = Path(__file__).parents[1] / "validation" / "reference-34deg.toml"
+RECORDED = (
+    Path(__file__).parents[1] / "validation" / "results" / "reference-34deg" / "analysis.json"
+)
 
 
 @pytest.mark.validate
 def test_reference_point_has_a_steady_surface_flow_over_exponential_creep(tmp_path):
-    summary = engine.run_point(load_config(CONFIG), tmp_path / "run", quiet=True, reporters=[])
+    summary = lh.run_point(load_config(CONFIG), tmp_path / "run", verbose=False, figures=False)
     assert summary["status"] == "done"
     assert summary["walls"]["mean_grains_on_wall_lo"] > 50
     assert summary["walls"]["mean_grains_on_wall_hi"] > 50
     doc = analyze_run_dir(tmp_path / "run").to_dict()
-    # The projected disc sum 0.84-0.87 at a 1.32 d gap (notes); the mid-plane section (the
-    # tanh fit's default) is below the covered fraction, which is below the projected sum.
-    assert 0.83 < doc["phi0_projected"]["value"] < 0.89
+    # The mid-plane section (the tanh fit's default) is below the covered fraction, which
+    # is below the projected sum.
     phi0 = [doc[f"phi0_{k}"]["value"] for k in ("midplane", "covered", "projected")]
     assert 0.7 < phi0[0] < phi0[1] < phi0[2]
-    # Creep below the surface flow, lambda of a few d (notes: 2.4 to 3.8 d at 34 degrees).
-    assert 1.5 < doc["lambda"]["value"] < 6.0
+    # The recorded run of this configuration (validation/results/reference-34deg, the same
+    # seed): the projected disc sum (0.866 +- 0.003 recorded) and lambda (2.51 +- 0.16 d,
+    # window systematic 0.33 d) within three combined standard errors, lambda's window
+    # systematic included (the rule of the claims below); the notes give 0.84-0.87 and
+    # 2.4-3.8 d at 34 degrees.
+    recorded = json.loads(RECORDED.read_text())
+    _agree("phi0_projected", doc, recorded)
+    _agree("lambda", doc, recorded, recorded["lambda_systematic"])
     lo, hi = doc["creep_window"]
     assert hi - lo >= 5.0
     # Stresses and sidewalls account for the weight (bulk means within 5%).
@@ -91,7 +99,7 @@ def _rerun(store: str, theta: float, tmp_path: Path) -> tuple[dict, dict]:
     point = _committed(store, theta)
     committed = json.loads((point / "analysis.json").read_text())
     config = load_config(point / "config.toml", REDUCED)
-    summary = engine.run_point(config, tmp_path / "run", quiet=True, reporters=[])
+    summary = lh.run_point(config, tmp_path / "run", verbose=False, figures=False)
     assert summary["status"] == "done"
     # the study's definition: the tanh fit on the projected disc sum (REPORT.md)
     return analyze_run_dir(tmp_path / "run", solid_fraction="projected").to_dict(), committed

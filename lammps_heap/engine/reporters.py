@@ -4,48 +4,44 @@ The engine calls every reporter at the start and end of each stage, after each c
 steps, and with one-line messages. Reporters only observe; they never change a run.
 
 Progress bars follow a ``verbose`` argument (:func:`progress_wanted`): True shows them,
-False never, None (the default) on a terminal or in a Jupyter notebook, where tqdm draws
-a widget (``tqdm.auto``).
+False never, None (the default) on a terminal or in a Jupyter notebook. The bars are
+``tqdm.auto``'s, and so is the notebook test: a widget where it draws one.
 """
 
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 from typing import Any, TextIO
 
 from lammps_heap import rundir
 
 
-def in_notebook() -> bool:
-    """True inside a Jupyter (IPython kernel) session."""
-    shell = sys.modules.get("IPython")
-    get = getattr(shell, "get_ipython", None) if shell is not None else None
-    ip = get() if get is not None else None
-    return ip is not None and getattr(ip, "kernel", None) is not None
+def notebook_bars() -> bool:
+    """Whether ``tqdm.auto`` draws its bars as notebook widgets here, by its own test (a
+    Jupyter kernel with ipywidgets; not IPython in a terminal, qtconsole or Spyder): it
+    imports ``tqdm.notebook`` for that only."""
+    from tqdm.auto import tqdm
+
+    notebook = sys.modules.get("tqdm.notebook")
+    return notebook is not None and issubclass(tqdm, notebook.tqdm)
 
 
 def progress_wanted(verbose: bool | None, stream: TextIO | None = None) -> bool:
     """Whether to draw progress bars: ``verbose`` when given, else on a terminal (the
-    stream, stderr by default) or in a notebook."""
+    stream, stderr by default) or in a notebook (:func:`notebook_bars`)."""
     if verbose is not None:
         return verbose
     stream = stream or sys.stderr
-    return bool(getattr(stream, "isatty", lambda: False)()) or in_notebook()
+    return bool(getattr(stream, "isatty", lambda: False)()) or notebook_bars()
 
 
 def progress_bar(**kwargs: Any) -> Any:
-    """A tqdm bar: the notebook widget in Jupyter, text on ``file`` elsewhere."""
-    if in_notebook():
-        from tqdm.auto import tqdm
+    """A ``tqdm.auto`` bar: the notebook widget in Jupyter (it writes to the notebook,
+    whatever ``file`` says), text on ``file`` elsewhere."""
+    from tqdm.auto import tqdm
 
-        kwargs.pop("file", None)
-        kwargs.pop("dynamic_ncols", None)
-        return tqdm(**kwargs)
-    from tqdm import tqdm as text_tqdm
-
-    return text_tqdm(**kwargs)
+    return tqdm(**kwargs)
 
 
 class Reporter:
@@ -113,12 +109,11 @@ class RunLog(Reporter):
 
     def __init__(self, run_dir: Path) -> None:
         # absolute: the engine works inside the run directory
-        self.path = Path(run_dir).resolve() / rundir.RUN_LOG
+        self.run_dir = Path(run_dir).resolve()
+        self.path = self.run_dir / rundir.RUN_LOG
 
     def _write(self, text: str) -> None:
-        stamp = time.strftime("%Y-%m-%d %H:%M:%S")
-        with open(self.path, "a") as handle:
-            handle.write(f"{stamp} {text}\n")
+        rundir.append_run_log(self.run_dir, text)
 
     def stage_started(self, stage: str, step: int, target: int, timestep: float) -> None:
         self._write(f"stage {stage}: from step {step}, at most to {target}")
