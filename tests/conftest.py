@@ -80,30 +80,38 @@ def two_exponential_creep(y: np.ndarray) -> np.ndarray:
 
 # ------------------------------------------------------------------ markers that are true
 # A test that starts LAMMPS must be marked `lammps`, and one marked `lammps` must start it
-# or use a fixture that did: checked on every test (a wrong marker fails it). Counted as
-# a start: the lammps module opened in this process, a child started here that runs LAMMPS
-# (lmp, mpiexec, `lammps-heap`/`python -m lammps_heap` run, sweep, resume, crosscheck,
-# examples/python_api.py), and a sweep run from here that ran points (its workers start
-# the runs in processes of their own).
-_STARTS: list[str] = []
+# or use a fixture that did: checked on every test (a wrong marker fails it). A start is
+# certain when the lammps module opens in this process, when a child runs lmp or mpiexec,
+# and when a sweep run from here ran points (its workers start the runs in processes of
+# their own). A child that may start one (`lammps-heap` or `python -m lammps_heap` run,
+# sweep, resume, crosscheck; a Python script that calls run_point or run_sweep) counts for
+# a marked test, not against an unmarked one: it may stop at a bad input before LAMMPS.
+_CERTAIN: list[str] = []
+_POSSIBLE: list[str] = []
 _FIXTURES_THAT_RAN_LAMMPS: set[str] = set()
 _HEAP_WORDS = ("run", "sweep", "resume", "crosscheck")
 
 
-def starts_lammps(args: object) -> bool:
-    """Whether a command line starts a LAMMPS run."""
+def lammps_start(args: object) -> str | None:
+    """ "certain", "possible" or None: whether a command line starts a LAMMPS run."""
     words = [str(a) for a in args] if isinstance(args, list | tuple) else str(args).split()
     if not words:
-        return False
+        return None
     if Path(words[0]).name in ("lmp", "mpiexec", "mpirun"):
-        return True
+        return "certain"
     text = " ".join(words)
-    heap = ("lammps_heap" in text or "lammps-heap" in text) and any(w in _HEAP_WORDS for w in words)
-    return heap or "python_api.py" in text
+    if ("lammps_heap" in text or "lammps-heap" in text) and any(w in _HEAP_WORDS for w in words):
+        return "possible"
+    for word in words[1:3]:
+        if word.endswith(".py") and Path(word).is_file():
+            script = Path(word).read_text(errors="replace")
+            if "run_point" in script or "run_sweep" in script:
+                return "possible"
+    return None
 
 
-def _lammps_starts() -> int:
-    return len(_STARTS)
+def _counts() -> tuple[int, int]:
+    return len(_CERTAIN), len(_POSSIBLE)
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -116,15 +124,16 @@ def pytest_configure(config: pytest.Config) -> None:
     original_popen = subprocess.Popen.__init__
 
     def popen(self, args, *rest, **kwargs):  # type: ignore[no-untyped-def]
-        if starts_lammps(args):
-            _STARTS.append(str(args))
+        kind = lammps_start(args)
+        if kind is not None:
+            (_CERTAIN if kind == "certain" else _POSSIBLE).append(str(args))
         return original_popen(self, args, *rest, **kwargs)
 
     subprocess.Popen.__init__ = popen  # type: ignore[method-assign]
     original_init = lammps.lammps.__init__
 
     def init(self, *args, **kwargs):  # type: ignore[no-untyped-def]
-        _STARTS.append("lammps module")
+        _CERTAIN.append("lammps module")
         return original_init(self, *args, **kwargs)
 
     lammps.lammps.__init__ = init  # type: ignore[method-assign]
@@ -133,7 +142,7 @@ def pytest_configure(config: pytest.Config) -> None:
     def run_sweep(*args, **kwargs):  # type: ignore[no-untyped-def]
         report = original_sweep(*args, **kwargs)
         if report.ran:
-            _STARTS.append(f"a sweep that ran {report.ran} points")
+            _CERTAIN.append(f"a sweep that ran {report.ran} points")
         return report
 
     for module in (lammps_heap.sweep.execution, lammps_heap.sweep, lammps_heap.api):
@@ -143,24 +152,25 @@ def pytest_configure(config: pytest.Config) -> None:
 
 @pytest.hookimpl(wrapper=True)
 def pytest_fixture_setup(fixturedef, request):  # type: ignore[no-untyped-def]
-    before = _lammps_starts()
+    before = _counts()
     try:
         return (yield)
     finally:
-        if _lammps_starts() > before:
+        if _counts() != before:
             _FIXTURES_THAT_RAN_LAMMPS.add(fixturedef.argname)
 
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_call(item: pytest.Item):  # type: ignore[no-untyped-def]
-    before = _lammps_starts()
+    certain, possible = _counts()
     result = yield  # a failing test raises here, and its own failure is what is reported
-    started = _lammps_starts() > before
+    started = len(_CERTAIN) > certain
+    maybe = started or len(_POSSIBLE) > possible
     uses = _FIXTURES_THAT_RAN_LAMMPS & set(getattr(item, "fixturenames", ()))
     marked = item.get_closest_marker("lammps") is not None
     if started and not marked:
         raise AssertionError(f"{item.nodeid} starts LAMMPS: mark it @pytest.mark.lammps")
-    if marked and not (started or uses):
+    if marked and not (maybe or uses):
         raise AssertionError(
             f"{item.nodeid} is marked lammps but neither it nor its fixtures start LAMMPS"
         )

@@ -348,7 +348,6 @@ def test_run_point_process_keeps_the_summary_of_a_live_point(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.lammps
 def test_a_point_process_dies_with_its_parent(tmp_path):
     # The parent (standing in for a Dask worker) starts a point process, then is killed.
     code = (
