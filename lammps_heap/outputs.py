@@ -19,7 +19,7 @@ Readers, and why these:
   float32 positions being too coarse for a creeping grain) read the grain dumps before;
   it was dropped for being more than 2x slower (issue 21: keep it if within 2x). Measured
   on a validation point's snapshots (raw/grains.dump.xz of
-  validation/store/replicas/points/9506c55f0f35 decompressed: 30 frames of 2670 grains,
+  the first mu_w 0.6 replica decompressed: 30 frames of 2670 grains,
   11 columns, 8.6 MB), best of 5 with the other core busy: this reader 0.34 s,
   MDAnalysis's in a frame loop 0.88 s (2.5x; 0.93 s iterating the reader as
   AnalysisBase does), plus 0.56 s to import it; both give the same tables, values and

@@ -175,3 +175,19 @@ def pytest_runtest_call(item: pytest.Item):  # type: ignore[no-untyped-def]
             f"{item.nodeid} is marked lammps but neither it nor its fixtures start LAMMPS"
         )
     return result
+
+
+# ------------------------------------------------------------------ the serial part
+# Slow tests in files that time signals, kills and locks run in one process (the slow
+# tier's second half, `-m "slow and serial" -n 0`): a second worker on the other core
+# would make their timings flaky. The rest of the slow tier runs on two workers.
+SERIAL_FILES = (
+    "test_clean_errors.py", "test_dask_cluster.py", "test_engine.py", "test_lock.py",
+    "test_reliability.py", "test_sweep.py",
+)  # fmt: skip
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.get_closest_marker("slow") and item.path.name in SERIAL_FILES:
+            item.add_marker(pytest.mark.serial)

@@ -326,7 +326,12 @@ def test_a_committed_point_with_raw_data_is_recomputed_from_a_fresh_clone(tmp_pa
 
     from .conftest import ROOT
 
-    point = ROOT / "validation/store/replicas/points/9506c55f0f35"
+    # The first replica with raw data (a point's directory is named by the hash of its
+    # configuration, which a new setting renames: the test finds it by what it holds).
+    point = next(
+        p for p in sorted((ROOT / "validation/store/replicas/points").iterdir())
+        if (p / "raw" / "grains.dump.xz").exists() and (p / "analysis.json").exists()
+    )  # fmt: skip
     committed = json.loads((point / "analysis.json").read_text())
     ignored = (ROOT / "validation/store/.gitignore").read_text().split("\n")
     patterns = [line for line in ignored if line and not line.startswith("#")]
