@@ -7,6 +7,7 @@ and the paper say such a pile does. Recorded results: validation/results/referen
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 from pathlib import Path
@@ -164,3 +165,102 @@ def test_regression_claim_7_mu_g_0_5_gives_a_longer_creep_than_mu_g_0_3_at_62_de
     thinner = json.loads((_committed("steep-mu_w1", 60.0) / "analysis.json").read_text())
     assert thinner["h"]["value"] > rerun["h"]["value"] - 3 * rerun["h"]["stderr"]
     assert rerun["lambda_top"]["value"] > thinner["lambda_top"]["value"]
+
+
+# ---------------------------------------------------------------- new-seed checks
+# The same four claims from a seed no committed point has (NEW_SEED): an independent
+# trajectory, so the committed number is checked within the errors the seed replicas
+# measured (validation/results/study/replicas_pooled.csv: replica SD over stated error,
+# pooled over the replicated configurations; its upper 68 % bound, so that a ratio measured
+# on few seeds is not trusted below what it allows). Two independent runs of one
+# configuration differ by sqrt(2) replica SDs: the tolerance is 3 ratio sqrt(e_new^2 +
+# e_committed^2). The window systematic is left out: the replicas' spread holds the window
+# placement of each seed.
+#     python3 dev.py test -m validate -k new_seed
+NEW_SEED = 20270  # replicas use 20261-20263, the study 20260
+POOLED = Path(__file__).parents[1] / "validation" / "results" / "study" / "replicas_pooled.csv"
+POOLED_NAME = {"phi0": "phi0_projected"}  # the study's tanh fit is on the projected sum
+
+
+def replica_ratio(name: str) -> float:
+    """Replica SD over stated error of ``name``, its upper 68 % bound (replicas_pooled.csv)."""
+    wanted = POOLED_NAME.get(name, name)
+    with POOLED.open() as f:
+        for row in csv.DictReader(f):
+            if row["quantity"] == wanted and row["error"] == "stated":
+                return float(row["ratio_hi"])
+    raise LookupError(f"{wanted}: not in {POOLED.name} (rerun validation/study.py)")
+
+
+def _agree_replica(name: str, rerun: dict, committed: dict) -> None:
+    ratio = replica_ratio(name)
+    new, old = rerun[name], committed[name]
+    assert new["value"] is not None, f"{name}: the new seed has none ({new.get('reason')})"
+    errors = [e if e is not None else BIN for e in (new["stderr"], old["stderr"])]
+    tol = 3 * ratio * math.sqrt(errors[0] ** 2 + errors[1] ** 2)
+    assert abs(new["value"] - old["value"]) <= tol, (
+        f"{name} (new seed {NEW_SEED}): {new['value']:.4g} +- {new['stderr']:.2g}, committed "
+        f"{old['value']:.4g} +- {old['stderr']:.2g} (tolerance {tol:.2g}, "
+        f"replica ratio {ratio:.2f})"
+    )
+
+
+def _new_seed(store: str, theta: float, tmp_path: Path) -> tuple[dict, dict]:
+    point = _committed(store, theta)
+    committed = json.loads((point / "analysis.json").read_text())
+    config = load_config(point / "config.toml", {**REDUCED, "protocol.seed": NEW_SEED})
+    assert config.protocol.seed != committed_seed(point)
+    summary = lh.run_point(config, tmp_path / "run", verbose=False, figures=False)
+    assert summary["status"] == "done"
+    return analyze_run_dir(tmp_path / "run", solid_fraction="projected").to_dict(), committed
+
+
+def committed_seed(point: Path) -> int:
+    return load_config(point / "config.toml").protocol.seed
+
+
+@pytest.mark.validate
+def test_new_seed_claims_1_2_3_8_at_40_degrees(tmp_path):
+    """Claims 1, 2, 3 and 8 from a new seed of the 40-degree mu_w = 0.6 point."""
+    rerun, committed = _new_seed("ladder-mu_w0.6", 40.0, tmp_path)
+    for name in ("phi0", "h", "h_velocity", "lambda_below_h"):
+        _agree_replica(name, rerun, committed)
+    assert 0.85 < rerun["phi0"]["value"] < 0.89  # REPORT: 0.872 projected, above 0.8
+    assert rerun["l_nu"]["value"] > 0  # claim 2: phi relaxes over a length
+    lo, hi = rerun["creep_window"]
+    assert hi - lo >= 5.0  # claim 3: a creep zone below the flowing layer, several d deep
+    assert 0 < rerun["mu_s"]["value"] < rerun["mu_2"]["value"]  # claim 8: mu rises with I
+
+
+@pytest.mark.validate
+def test_new_seed_claims_4_5_at_68_degrees(tmp_path):
+    """Claims 4 and 5 from a new seed of the 68-degree mu_w = 1 point: h and the paper's
+    lambda (below h) as committed, lambda several d."""
+    rerun, committed = _new_seed("steep-mu_w1", 68.0, tmp_path)
+    for name in ("h", "h_velocity", "lambda_below_h"):
+        _agree_replica(name, rerun, committed)
+    assert rerun["lambda_below_h"]["value"] > 5.0  # REPORT: lambda >> d in the paper's reading
+
+
+@pytest.mark.validate
+def test_new_seed_claim_6_at_64_degrees_mu_w_0_6(tmp_path):
+    """Claim 6 from a new seed of the 64-degree mu_w = 0.6 point: h and lambda below h as
+    committed, so that the comparison with mu_w = 1 at the same h stands."""
+    rerun, committed = _new_seed("ladder-mu_w0.6", 64.0, tmp_path)
+    for name in ("h", "phi0", "lambda_below_h"):
+        _agree_replica(name, rerun, committed)
+
+
+@pytest.mark.validate
+def test_new_seed_claim_7_at_62_degrees_mu_g_0_5(tmp_path):
+    """Claim 7 from a new seed of the 62-degree mu_g = 0.5 point: its lambda below h is
+    above that of the committed mu_g = 0.3 point at 60 degrees (at least as thick a flow),
+    beyond the replica-based errors of both."""
+    rerun, committed = _new_seed("ladder-mu_g0.5", 62.0, tmp_path)
+    for name in ("h", "lambda_below_h"):
+        _agree_replica(name, rerun, committed)
+    thinner = json.loads((_committed("steep-mu_w1", 60.0) / "analysis.json").read_text())
+    assert thinner["h"]["value"] > rerun["h"]["value"] - 3 * rerun["h"]["stderr"]
+    new, old = rerun["lambda_below_h"], thinner["lambda_below_h"]
+    error = replica_ratio("lambda_below_h") * math.hypot(new["stderr"], old["stderr"])
+    assert new["value"] - old["value"] > 2 * error
