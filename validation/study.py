@@ -257,6 +257,9 @@ def combine(table: pd.DataFrame) -> pd.DataFrame:
             for key in QUANTITIES:
                 mean = combine_replicas(part[key].to_numpy(), part[f"{key}_err"].to_numpy())
                 row[key], row[f"{key}_err"] = mean.value, mean.stderr
+                if f"{key}_err_replica" in part:
+                    rep = combine_replicas(part[key].to_numpy(), part[f"{key}_err_replica"])
+                    row[f"{key}_err_replica"] = rep.stderr
             for name, _ in READINGS:
                 row[f"{name}_sys"] = float(part[f"{name}_sys"].mean())
                 row[f"{name}_bed_limited"] = bool(part[f"{name}_bed_limited"].any())
@@ -291,6 +294,10 @@ def replica_spread(table: pd.DataFrame) -> pd.DataFrame:
             fit = float(np.nanmean(part[f"{q}_err_fit"].to_numpy(float)[good]))
             jack = part[f"{q}_err_jackknife"].to_numpy(float)[good]
             jack_mean = float(np.nanmean(jack)) if np.isfinite(jack).any() else math.nan
+            rep_col = f"{q}_err_replica"
+            rep = math.nan
+            if rep_col in part:
+                rep = float(np.nanmean(part[rep_col].to_numpy(float)[good]))
             rows.append({
                 **base, "quantity": q, "n_seeds": int(good.sum()),
                 "seeds": ";".join(str(s) for s in part["seed"][good]),
@@ -298,8 +305,40 @@ def replica_spread(table: pd.DataFrame) -> pd.DataFrame:
                 "sd_over_err": sd / err if err > 0 else math.nan,
                 "sd_over_fit_err": sd / fit if fit > 0 else math.nan,
                 "sd_over_jackknife_err": sd / jack_mean if jack_mean > 0 else math.nan,
+                "sd_over_replica_err": sd / rep if rep > 0 else math.nan,
             })  # fmt: skip
     return pd.DataFrame(rows)
+
+
+def sample_terms(spread: pd.DataFrame) -> pd.DataFrame:
+    """Per quantity, the seed-to-seed scatter the stated errors miss, as a fraction of the
+    value: s^2 = max(0, sum (n_i - 1) (SD_i^2 - err_i^2) / mean_i^2 / sum (n_i - 1)), pooled
+    over the replicated configurations (SD_i the replica SD, err_i the mean stated error).
+    A seed is another pile (another packing, another bumpy bed): what one run's time
+    blocks cannot see. 0 where the stated errors already cover the replicas' spread."""
+    rows = []
+    for q, part in spread.groupby("quantity", sort=False):
+        k = (part["n_seeds"] - 1).to_numpy(float)
+        excess = (part["sd"] ** 2 - part["stated_err"] ** 2) / part["mean"] ** 2
+        s2 = float((k * excess.to_numpy(float)).sum() / k.sum())
+        rows.append({"quantity": q, "dof": int(k.sum()), "sample_rel": math.sqrt(max(s2, 0.0))})
+    return pd.DataFrame(rows)
+
+
+def with_replica_errors(table: pd.DataFrame, terms: pd.DataFrame) -> pd.DataFrame:
+    """``{q}_err_replica`` = sqrt(err^2 + (s value)^2) for every point (s from
+    :func:`sample_terms`; the stated error where no replica measured s): the error of one
+    seed's value as an estimate of the configuration's, the one claims are decided with."""
+    out = table.copy()
+    s = dict(zip(terms["quantity"], terms["sample_rel"], strict=True)) if len(terms) else {}
+    for q in QUANTITIES:
+        rel = s.get(POOLED_AS.get(q, q), 0.0)
+        out[f"{q}_err_replica"] = np.hypot(out[f"{q}_err"], rel * out[q].abs())
+    return out
+
+
+# phi0 is the projected sum's in the study (REPORT.md, "Solid fraction")
+POOLED_AS = {"phi0": "phi0_projected"}
 
 
 def pooled_spread(spread: pd.DataFrame) -> pd.DataFrame:
@@ -313,7 +352,8 @@ def pooled_spread(spread: pd.DataFrame) -> pd.DataFrame:
     for q, part in spread.groupby("quantity", sort=False):
         dof = int((part["n_seeds"] - 1).sum())
         for column, name in (("sd_over_err", "stated"), ("sd_over_fit_err", "fit"),
-                             ("sd_over_jackknife_err", "jackknife")):  # fmt: skip
+                             ("sd_over_jackknife_err", "jackknife"),
+                             ("sd_over_replica_err", "replica")):  # fmt: skip
             good = part[np.isfinite(part[column])]
             k = int((good["n_seeds"] - 1).sum())
             if not k:
@@ -331,8 +371,9 @@ def relations(combined: pd.DataFrame) -> pd.DataFrame:
     replicas combined, :func:`combine`), for every lambda reading against h (tanh) and
     h_v (velocity), and l_nu against tan(theta).
 
-    Each lambda relation is fitted twice (column ``weights``): with lambda's statistical
-    error alone, and with its statistical error and window systematic in quadrature.
+    Each lambda relation is fitted three times (column ``weights``): with lambda's
+    statistical error alone, with its statistical error and window systematic in
+    quadrature, and with the replica-based error (:func:`with_replica_errors`).
     fits.fit_line's error rule widens every point's error by the same extra scatter when
     the points miss the line by more than their errors (``scatter``; chi2_reduced is that
     of the stated errors), so a line never claims more precision than its own scatter. A
@@ -341,11 +382,11 @@ def relations(combined: pd.DataFrame) -> pd.DataFrame:
     rows = []
     flowing = combined[combined["status"].isin(FLOWING)]
     flowing = flowing.assign(tan_theta=np.tan(np.radians(flowing["theta"])))
-    fits_to_make = [("l_nu_vs_tan_theta", "tan_theta", "l_nu", False)]
+    fits_to_make = [("l_nu_vs_tan_theta", "tan_theta", "l_nu", "statistical")]
     for name, _ in READINGS:
         for x in ("h", "h_velocity"):
-            for total in (False, True):
-                fits_to_make.append((f"{name}_vs_{x}", x, name, total))
+            for weights in ("statistical", "statistical+window", "replica"):
+                fits_to_make.append((f"{name}_vs_{x}", x, name, weights))
     groups = list(flowing.groupby(["mu_g", "mu_w", "reading"]))
     # Every wall friction together (reading "all mu_w", mu_w NaN): does one line hold
     # whatever mu_w, against h or against h_v?
@@ -355,17 +396,19 @@ def relations(combined: pd.DataFrame) -> pd.DataFrame:
     for (mu_g, mu_w, read), part in groups:
         if len(part) < 2:  # a single test of a reading: no line (its row is in points)
             continue
-        for name, x, y, total in fits_to_make:
+        for name, x, y, weights in fits_to_make:
             err = part[f"{y}_err"]
-            if total:
+            if weights == "statistical+window":
                 err = np.hypot(err, part[f"{y}_sys"].fillna(0))
+            elif weights == "replica":
+                err = part[f"{y}_err_replica"]
             good = np.isfinite(part[x]) & np.isfinite(part[y]) & (err > 0)
             if y != "l_nu":
                 good &= ~part[f"{y}_bed_limited"].astype(bool)
             sel = part[good]
             fit = fits.fit_line(sel[x], sel[y], err[good])
             row = {"relation": name, "mu_g": mu_g, "mu_w": mu_w, "reading": read,
-                   "weights": "statistical+window" if total else "statistical",
+                   "weights": weights,
                    "gap": float(part["gap"].iloc[0]), "n_points": len(sel)}  # fmt: skip
             if fit.ok:
                 row.update(slope=fit["slope"].value, slope_err=fit["slope"].stderr,
@@ -376,6 +419,58 @@ def relations(combined: pd.DataFrame) -> pd.DataFrame:
             else:
                 row["reason"] = fit.reason
             rows.append(row)
+    return pd.DataFrame(rows)
+
+
+# Claims 6 and 7 decided with the replica-based errors: a configuration against another
+# friction's ladder at the same h (the ladder's lambda interpolated linearly in h between
+# its two configurations that bracket the h, each with its replica-based error). The
+# ladder takes the 180 d pile's points too (the depth changes the flow in nothing but
+# whether the creep reaches the bed: REPORT.md), not its bed-limited ones.
+COMPARISONS = (
+    ("claim 6: mu_w 0.6 against 1", (0.3, 0.6, 64.0), (0.3, 1.0)),
+    ("claim 6: mu_w 1 against 0.6", (0.3, 1.0, 64.0), (0.3, 0.6)),
+    ("claim 7: mu_g 0.5 against 0.3", (0.5, 1.0, 62.0), (0.3, 1.0)),
+)
+COMPARED = ("lambda_below_h", "lambda_top", "lambda")
+
+
+def comparisons(combined: pd.DataFrame) -> pd.DataFrame:
+    """For each of :data:`COMPARISONS` and each reading: the configuration's lambda, the
+    other ladder's at the same h, their difference with its replica-based error (the
+    interpolation's error from its two ends; h's own error moves the ladder's value by
+    its local slope times err_h, included) and the difference in those errors."""
+    ladders = combined[(combined["reading"] == "default") & (combined["gap"] == 1.32)
+                       & combined["status"].isin(FLOWING)]  # fmt: skip
+    rows = []
+    for claim, (mu_g, mu_w, theta), (lg, lw) in COMPARISONS:
+        sel = ladders[(ladders["mu_g"] == mu_g) & (ladders["mu_w"] == mu_w)
+                      & (ladders["theta"] == theta) & (ladders["count"] == 2670)]  # fmt: skip
+        if sel.empty:
+            continue
+        a = sel.iloc[0]
+        for q in COMPARED:
+            ladder = ladders[(ladders["mu_g"] == lg) & (ladders["mu_w"] == lw)
+                             & ~ladders[f"{q}_bed_limited"].astype(bool)]  # fmt: skip
+            ladder = ladder[np.isfinite(ladder[q]) & np.isfinite(ladder["h"])].sort_values("h")
+            below, above = ladder[ladder["h"] <= a["h"]], ladder[ladder["h"] > a["h"]]
+            if below.empty or above.empty:
+                continue
+            lo, hi = below.iloc[-1], above.iloc[0]
+            w = (a["h"] - lo["h"]) / (hi["h"] - lo["h"])
+            other = (1 - w) * lo[q] + w * hi[q]
+            slope = (hi[q] - lo[q]) / (hi["h"] - lo["h"])
+            other_err = math.hypot((1 - w) * lo[f"{q}_err_replica"], w * hi[f"{q}_err_replica"])
+            err = math.hypot(a[f"{q}_err_replica"], other_err, slope * a["h_err_replica"])
+            rows.append({
+                "claim": claim, "reading": q, "theta": theta, "h": a["h"],
+                "h_err_replica": a["h_err_replica"], "n_seeds": int(a["n_seeds"]),
+                "lambda": a[q], "lambda_err_replica": a[f"{q}_err_replica"],
+                "ladder": f"mu_g {lg:g}, mu_w {lw:g}",
+                "ladder_thetas": f"{lo['theta']:g};{hi['theta']:g}", "ladder_lambda": other,
+                "ladder_lambda_err": other_err, "difference": a[q] - other,
+                "difference_err": err, "z": (a[q] - other) / err,
+            })  # fmt: skip
     return pd.DataFrame(rows)
 
 
@@ -609,15 +704,57 @@ def markdown_tables(
             )
     if spread is not None and len(spread):
         lines += ["", "| mu_g | mu_w | theta | quantity | seeds | replica mean | replica SD | "
-                  "mean stated error | SD / stated | SD / fit error | SD / jackknife error |",
-                  "|" + " --- |" * 11]  # fmt: skip
+                  "mean stated error | SD / stated | SD / fit error | SD / jackknife error | "
+                  "SD / replica-based error |", "|" + " --- |" * 12]  # fmt: skip
         for _, r in spread.iterrows():
             lines.append(
                 f"| {r['mu_g']:g} | {r['mu_w']:g} | {r['theta']:g} | {r['quantity']} | "
                 f"{r['n_seeds']} | {_fmt(r['mean'], digits=4)} | {_fmt(r['sd'])} | "
                 f"{_fmt(r['stated_err'])} | {_fmt(r['sd_over_err'])} | "
-                f"{_fmt(r['sd_over_fit_err'])} | {_fmt(r['sd_over_jackknife_err'])} |"
+                f"{_fmt(r['sd_over_fit_err'])} | {_fmt(r['sd_over_jackknife_err'])} | "
+                f"{_fmt(r['sd_over_replica_err'])} |"
             )
+    return "\n".join(lines) + "\n"
+
+
+def replica_tables(
+    spread: pd.DataFrame, pooled: pd.DataFrame, terms: pd.DataFrame, compared: pd.DataFrame
+) -> str:
+    """The replicas' Markdown (results/study/replicas.md, quoted in REPORT.md "Replicas"):
+    the pooled ratios by error, the seed-to-seed terms and the claim comparisons."""
+    lines = ["# Seed replicas (written by validation/study.py)", "",
+             "Pooled replica SD over each error (replicas_pooled.csv), its 68 % interval:", "",
+             "| quantity | dof | stated | fit alone | jackknife alone | replica-based |",
+             "|" + " --- |" * 6]  # fmt: skip
+    for q, part in pooled.groupby("quantity", sort=False):
+        cells = {r["error"]: f"{r['ratio']:.2g} ({r['ratio_lo']:.2g}-{r['ratio_hi']:.2g})"
+                 for _, r in part.iterrows()}  # fmt: skip
+        lines.append(
+            f"| {q} | {int(part['dof'].max())} | "
+            + " | ".join(cells.get(k, "-") for k in ("stated", "fit", "jackknife", "replica"))
+            + " |"
+        )
+    lines += [
+        "",
+        "Seed-to-seed term beyond the stated errors, a fraction of the value (replica_terms.csv):",
+        "",
+        "| quantity | dof | s |",
+        "| --- | --- | --- |",
+    ]
+    lines += [f"| {r['quantity']} | {r['dof']} | {r['sample_rel']:.3g} |"
+              for _, r in terms.iterrows()]  # fmt: skip
+    lines += ["", "Claims 6 and 7 with the replica-based errors (comparisons.csv): the "
+              "configuration against the other ladder interpolated to its h:", "",
+              "| claim | reading | theta | h | seeds | lambda | other ladder at that h "
+              "(its angles) | difference | z |", "|" + " --- |" * 9]  # fmt: skip
+    for _, r in compared.iterrows():
+        lines.append(
+            f"| {r['claim']} | {r['reading']} | {r['theta']:g} | "
+            f"{_fmt(r['h'], r['h_err_replica'])} | {r['n_seeds']} | "
+            f"{_fmt(r['lambda'], r['lambda_err_replica'])} | "
+            f"{_fmt(r['ladder_lambda'], r['ladder_lambda_err'])} ({r['ladder_thetas']}) | "
+            f"{_fmt(r['difference'], r['difference_err'])} | {r['z']:.2g} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -631,9 +768,14 @@ def main(argv: list[str] | None = None) -> int:
         print("no sweep stores found", file=sys.stderr)
         return 2
     table = collect(stores)
+    # the replica-based errors: the stated errors, then the seed-to-seed term they miss
+    stated = replica_spread(table.assign(**{f"{q}_err_replica": np.nan for q in QUANTITIES}))
+    terms = sample_terms(stated) if len(stated) else pd.DataFrame()
+    table = with_replica_errors(table, terms)
     combined = combine(table)
     rel = relations(combined)
     spread = replica_spread(table)
+    compared = comparisons(combined)
     args.out.mkdir(parents=True, exist_ok=True)
     table.to_csv(args.out / "points.csv", index=False, float_format="%.6g")
     combined.to_csv(args.out / "configurations.csv", index=False, float_format="%.6g")
@@ -641,6 +783,10 @@ def main(argv: list[str] | None = None) -> int:
     spread.to_csv(args.out / "replicas.csv", index=False, float_format="%.6g")
     pooled = pooled_spread(spread) if len(spread) else pd.DataFrame()
     pooled.to_csv(args.out / "replicas_pooled.csv", index=False, float_format="%.4g")
+    terms.to_csv(args.out / "replica_terms.csv", index=False, float_format="%.4g")
+    compared.to_csv(args.out / "comparisons.csv", index=False, float_format="%.4g")
+    if len(pooled):
+        (args.out / "replicas.md").write_text(replica_tables(spread, pooled, terms, compared))
     notes = figures(combined, rel, {s.name: s for s in stores}, args.out)
     (args.out / "points.md").write_text(markdown_tables(table, rel, spread))
     (args.out / "figures" / "notes.txt").write_text("\n".join(notes) + "\n")
@@ -652,6 +798,8 @@ def main(argv: list[str] | None = None) -> int:
         print(rel[rel["weights"] == "statistical"].to_string(index=False, float_format="%.3g"))
         if len(spread):
             print(spread.to_string(index=False, float_format="%.3g"))
+            print(terms.to_string(index=False, float_format="%.3g"))
+            print(compared.to_string(index=False, float_format="%.3g"))
     return 0
 
 
