@@ -443,7 +443,7 @@ def test_averaging_stops_once_phi0_h_and_lambda_reach_the_target_precision(tmp_p
     assert summary["steps"]["averaging_window"] == [200_000, 260_000]
     assert not summary["steps"]["stopped_at_target_precision"]
     log = (tmp_path / "strict" / "run.log").read_text()
-    assert "precision at step 220000" in log and "lambda inf; target 0.05 not yet" in log
+    assert "precision at step 220000" in log and "lambda_below_h inf; target 0.05 not yet" in log
 
     seen = []
 

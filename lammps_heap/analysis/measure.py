@@ -558,7 +558,7 @@ def window_drift(
     return tuple(out)
 
 
-PRECISION_QUANTITIES = ("phi0", "h", "lambda")
+PRECISION_QUANTITIES = ("phi0", "h")  # and the lambda of steady.target_reading
 
 
 def precision(
@@ -567,10 +567,11 @@ def precision(
     window: tuple[int, int],
     solid_fraction: str = SOLID_FRACTION,
 ) -> dict[str, float]:
-    """Relative standard errors of phi0, h and lambda over the blocks in ``window`` of a
-    run still running (inf for a quantity whose fit fails): what the engine's
-    steady.target_rel_error compares against. The errors are those of the analysis: the
-    larger of the fit's and the time-block jackknife's."""
+    """Relative standard errors of phi0, h and the lambda reading config.steady.
+    target_reading over the blocks in ``window`` of a run still running (inf for a
+    quantity whose fit fails): what the engine's steady.target_rel_error compares
+    against. The errors are those of the analysis: the larger of the fit's and the
+    time-block jackknife's."""
     run_dir = Path(run_dir)
     chunks = read_ave_chunk(run_dir / raw.PROFILES)
     dump = run_dir / raw.SNAPSHOTS
@@ -584,7 +585,7 @@ def precision(
     found = table_fits(profiles.table, column)
     jack = block_jackknife(chunks, cell, window, snapshots, profiles.table, column)
     out = {}
-    for name in PRECISION_QUANTITIES:
+    for name in (*PRECISION_QUANTITIES, config.steady.target_reading):
         fit_name, param = QUANTITIES[name]
         fit = found[fit_name]
         ok = fit.ok and param in fit.params and fit[param].value > 0

@@ -42,6 +42,19 @@ LATTICE_OVER_D_MAX = 1.05
 # Measured (docs, "Runs"): piles in the last tail of their settling up to 0.06, piles in
 # the middle of their collapse from 0.12 on.
 SETTLED_ENERGY = 0.1
+# The averaging stops once phi0, h and lambda (steady.target_reading) have this relative
+# standard error (issue 20): the seed replicas (validation/REPORT.md, "Replicas") put a
+# seed-to-seed scatter of 5 % on h (18 % on lambda_top) that no longer window of one pile
+# removes, and the stated error of lambda_below_h is 2.5-5 times its replicas' spread, so a
+# stated 5 % is 1-2 % there. On the paper's pile the three reach it within the shortest
+# window, MIN_AVERAGE_STEPS (measured on the replicas: h 2.5 %, lambda_below_h 3-5 %).
+TARGET_REL_ERROR = 0.05
+# The shortest averaging window with the target on: 10 blocks of 5e4 steps (5 jackknife
+# groups of 2 blocks), 35 sqrt(d/g) at the default time step, the window of the reduced
+# validation reruns.
+MIN_AVERAGE_STEPS = 500_000
+# The lambda readings the target can watch (analysis.results.READINGS, not displacements).
+TARGET_READINGS = ("lambda_below_h", "lambda_top", "lambda")
 # Neighbour skin, in d: a fifth of the mean diameter is the usual choice for granular
 # flows (LAMMPS examples use 0.2-0.3 d); flowing grains move < 0.01 d per step here.
 NEIGHBOR_SKIN = 0.2
@@ -419,12 +432,17 @@ class SteadySettings:
         to 0.06 measured) and piles in the middle of their collapse (0.12 to 1; docs,
         "Runs").
     target_rel_error: stop averaging once the relative standard errors of phi0, h and
-        lambda are all at or below this (0: off, always protocol.average_steps, which is
-        then the longest window); checked from min_average_steps on, each time the window
-        has grown by a tenth; run.log has a line per check, summary.json
-        ``steps.stopped_at_target_precision``.
+        lambda (target_reading) are all at or below this (0: off, always
+        protocol.average_steps, which is then the longest window); checked from
+        min_average_steps on, each time the window has grown by a tenth; run.log has a
+        line per check, summary.json ``steps.stopped_at_target_precision``. The default,
+        5 %, is where one pile's errors reach the seed-to-seed scatter of h the replicas
+        measured (docs, "Analysis").
+    target_reading: the lambda reading the target watches (lambda_below_h, the paper's;
+        lambda_top; lambda, the longest run); a sweep sets it from its [analysis] reading.
     min_average_steps: the shortest averaging window when target_rel_error is on (a
-        multiple of block_steps, at most average_steps).
+        multiple of block_steps, at most average_steps); 0: min(500 000,
+        protocol.average_steps).
     """
 
     mode: str = "detect"
@@ -433,8 +451,9 @@ class SteadySettings:
     arrested_speed: float = 1e-3
     arrested_drift: float = 1e-3
     settled_energy: float = SETTLED_ENERGY
-    target_rel_error: float = 0.0
-    min_average_steps: int = 500_000
+    target_rel_error: float = TARGET_REL_ERROR
+    target_reading: str = "lambda_below_h"
+    min_average_steps: int = 0
 
     def __post_init__(self) -> None:
         _require(
@@ -473,12 +492,19 @@ class SteadySettings:
             "must lie in [0, 1) (0: off)",
         )
         _require(
-            self.min_average_steps > 0,
+            self.target_reading in TARGET_READINGS,
+            "steady.target_reading",
+            self.target_reading,
+            f"must be one of {', '.join(TARGET_READINGS)}",
+        )
+        _require(
+            self.min_average_steps >= 0,
             "steady.min_average_steps",
             self.min_average_steps,
-            "must be > 0",
+            "must be >= 0 (0: min(500000, protocol.average_steps))",
         )
-        _require_steps("steady.min_average_steps", self.min_average_steps)
+        if self.min_average_steps:
+            _require_steps("steady.min_average_steps", self.min_average_steps)
 
 
 @dataclass(frozen=True)
@@ -635,7 +661,13 @@ class SimulationConfig:
         )
 
     def _fill_derived_defaults(self) -> None:
-        """The gap and the lattice spacing left to follow d_max (DERIVED_DEFAULTS)."""
+        """The gap and the lattice spacing left to follow d_max, the shortest averaging
+        window to follow the longest (DERIVED_DEFAULTS)."""
+        if not self.steady.min_average_steps:
+            pr = self.protocol
+            shortest = min(MIN_AVERAGE_STEPS, pr.average_steps) // pr.block_steps * pr.block_steps
+            steady = replace(self.steady, min_average_steps=max(shortest, pr.block_steps))
+            object.__setattr__(self, "steady", steady)
         d_max = self.grains.d_max
         if _follows(self.geometry.gap):
             geometry = replace(self.geometry, gap=GAP_OVER_D_MAX * d_max)
@@ -700,6 +732,7 @@ DERIVED_DEFAULTS = {
     ("material", "mu_floor"): "mu_g",
     ("protocol", "lattice_spacing"): f"{LATTICE_OVER_D_MAX:g} d_max",
     ("grains", "pile_height"): "(unset)",
+    ("steady", "min_average_steps"): f"min({MIN_AVERAGE_STEPS}, protocol.average_steps)",
 }
 
 

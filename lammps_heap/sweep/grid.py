@@ -175,6 +175,10 @@ def sweep_from_dict(
     if not isinstance(base, dict):
         raise ConfigError("base", base, "must be a table holding a run configuration")
     base = copy.deepcopy(base)
+    # the target precision watches the lambda the sweep's results read, unless told
+    steady = base.setdefault("steady", {})
+    if isinstance(steady, dict):
+        steady.setdefault("target_reading", analysis.reading)
 
     axes_table = data.get("axes", {})
     if not isinstance(axes_table, dict):
