@@ -178,16 +178,21 @@ def pytest_runtest_call(item: pytest.Item):  # type: ignore[no-untyped-def]
 
 
 # ------------------------------------------------------------------ the serial part
-# Slow tests in files that time signals, kills and locks run in one process (the slow
-# tier's second half, `-m "slow and serial" -n 0`): a second worker on the other core
-# would make their timings flaky. The rest of the slow tier runs on two workers.
+# Slow tests that time signals, kills and locks run in one process (the slow tier's
+# second half, `-m "slow and serial" -n 0`): a second worker on the other core would make
+# their timings flaky. They are the slow tests of SERIAL_FILES and those elsewhere whose
+# names say they interrupt, kill or lock. The rest of the slow tier runs on two workers.
 SERIAL_FILES = (
-    "test_clean_errors.py", "test_dask_cluster.py", "test_engine.py", "test_lock.py",
-    "test_reliability.py", "test_sweep.py",
+    "test_clean_errors.py", "test_dask_cluster.py", "test_lock.py", "test_reliability.py",
 )  # fmt: skip
+SERIAL_WORDS = ("interrupt", "kill", "ctrl_c", "signal", "lock")
+
+
+def is_serial(item: pytest.Item) -> bool:
+    return item.path.name in SERIAL_FILES or any(w in item.name for w in SERIAL_WORDS)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
-        if item.get_closest_marker("slow") and item.path.name in SERIAL_FILES:
+        if item.get_closest_marker("slow") and is_serial(item):
             item.add_marker(pytest.mark.serial)
