@@ -430,8 +430,9 @@ def test_a_pretilted_run_resumed_inside_its_pretilt_ends_as_a_straight_one(tmp_p
 
 @pytest.mark.slow
 def test_averaging_stops_once_phi0_h_and_lambda_reach_the_target_precision(tmp_path, monkeypatch):
-    # The tiny pile has no creep zone, so its lambda never has an error bar: with the real
-    # precision the target is never reached and the window is the full average_steps.
+    # The tiny pile's h has a relative error of about 20 % (its lambda below h 10-20 %):
+    # with the real precision the target is never reached and the window is the full
+    # average_steps.
     # With a precision that meets the target, the run stops at the first look
     # (min_average_steps), and the analysis uses the window it ended with.
     from lammps_heap import analysis
@@ -443,7 +444,8 @@ def test_averaging_stops_once_phi0_h_and_lambda_reach_the_target_precision(tmp_p
     assert summary["steps"]["averaging_window"] == [200_000, 260_000]
     assert not summary["steps"]["stopped_at_target_precision"]
     log = (tmp_path / "strict" / "run.log").read_text()
-    assert "precision at step 220000" in log and "lambda_below_h inf; target 0.05 not yet" in log
+    assert "precision at step 220000" in log and ", lambda_below_h " in log
+    assert "target 0.05 not yet" in log and "target 0.05 reached" not in log
 
     seen = []
 
