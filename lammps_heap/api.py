@@ -62,6 +62,7 @@ def run_point(
     verbose: bool | None = None,
     figures: bool = True,
     overrides: Overrides = None,
+    pile: str | Path | None = None,
 ) -> RunSummary:
     """Run one parameter point into ``run_dir`` and return how it ended.
 
@@ -70,7 +71,10 @@ def run_point(
     when resuming (``resume=True`` goes on from the newest checkpoint of ``run_dir``).
     ``force=True`` overwrites a directory that holds a run. ``ranks``: MPI ranks.
     ``verbose``: progress bars (None: on a terminal or in a notebook). ``figures``: draw
-    the run's pictures into ``run_dir`` when it ends (:func:`plot_run`).
+    the run's pictures into ``run_dir`` when it ends (:func:`plot_run`). ``pile``: a settled
+    pile's directory (a sweep's ``piles/<key>``, lammps_heap.rundir.pile) that this fresh
+    run starts from instead of settling its own pile. A run directory holding pile.json
+    is a pile's: its run stops once the pile is made (status ``settled``).
 
     The run directory is locked for the whole run, pictures included: one writer per run
     directory (a second gets :class:`~lammps_heap.errors.RunInProgress`). This is the one
@@ -84,10 +88,17 @@ def run_point(
         raise ConfigError("overrides", overrides, "apply them with load_config(path, overrides)")
     with rundir.locked(run_dir, create=not resume):
         given = config if isinstance(config, SimulationConfig) else None
-        planned, path, resuming = rundir.plan_run(given, run_dir, resume=resume, force=force)
+        if pile is not None and not resume:
+            if given is None:  # pragma: no cover - config was loaded above
+                raise ConfigError("config", None, "a fresh run needs a configuration")
+            rundir.seed_from_pile(given, Path(run_dir), Path(pile), force=force)
+            planned, path, resuming = rundir.plan_run(None, run_dir, resume=True)
+        else:
+            planned, path, resuming = rundir.plan_run(given, run_dir, resume=resume, force=force)
         if ranks == 1:
             reporters = default_reporters(path, verbose)
-            summary = engine.HeapRun(planned, path, reporters).execute(resume=resuming)
+            stop_after = rundir.pile_stop_after(path)
+            summary = engine.HeapRun(planned, path, reporters, stop_after).execute(resume=resuming)
         else:
             summary = _run_on_ranks(path, ranks, resuming, verbose)
         if figures and summary.status in DRAWN:

@@ -134,6 +134,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     summary = api.run_point(
         config, run_dir, resume=args.resume is not None, force=args.force,
         ranks=args.ranks, verbose=False if args.quiet else None, figures=args.figures,
+        pile=args.pile,
     )  # fmt: skip
     _report(summary, str(Path(run_dir)))
     return summary.exit_status
@@ -150,7 +151,10 @@ def _execute_rank(args: argparse.Namespace) -> int:
     rank = int(os.environ.get("PMI_RANK", "0"))
     config = load_config(path / rundir.CONFIG)
     reporters = default_reporters(path, False if args.quiet else None, rank)
-    summary = engine.HeapRun(config, path, reporters).execute(resume=args.mode == "resume")
+    stop_after = rundir.pile_stop_after(path)
+    summary = engine.HeapRun(config, path, reporters, stop_after).execute(
+        resume=args.mode == "resume"
+    )
     return summary.exit_status
 
 
@@ -193,7 +197,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     report = sw.run_sweep(
         sweep, out, workers=args.workers, scheduler=args.scheduler,
         retry_failed=args.retry_failed, verbose=False if args.quiet else None,
-        ranks=args.ranks,
+        ranks=args.ranks, share_settle=False if args.no_share_settle else None,
     )  # fmt: skip
     counts = ", ".join(f"{n} {s}" for s, n in sorted(report.counts.items()))
     print(f"lammps-heap: sweep {out}: {len(report.status)} points: {counts}", file=sys.stderr)
@@ -301,6 +305,8 @@ def build_parser() -> argparse.ArgumentParser:
     # A sweep's point processes draw no pictures (the sweep draws its own figures).
     run.add_argument("--no-figures", dest="figures", action="store_false", help=argparse.SUPPRESS)
     run.add_argument("--mode", choices=("fresh", "resume"), default="fresh", help=argparse.SUPPRESS)
+    # A sweep's point that starts from a shared pile (SWEEP_DIR/piles/<key>).
+    run.add_argument("--pile", metavar="DIR", type=path_arg, help=argparse.SUPPRESS)
     run.set_defaults(func=cmd_run)
 
     analyze = sub.add_parser(
@@ -379,6 +385,11 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument(
         "--ranks", type=int, default=1,
         help="MPI ranks per point (run --ranks N; a worker then needs N cores)",
+    )  # fmt: skip
+    sweep.add_argument(
+        "--no-share-settle", action="store_true",
+        help="settle every point's own pile (default: the points that make the same pile "
+        "settle it once, in SWEEP_DIR/piles; the sweep file's share_settle)",
     )  # fmt: skip
     sweep.add_argument("--quiet", action="store_true", help="no progress bar or messages")
     _add_set_arg(sweep, "override one setting of the base configuration (repeatable)")

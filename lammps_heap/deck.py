@@ -10,6 +10,8 @@ configuration resolves to (``lammps-heap deck --explain``).
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import re
 from dataclasses import dataclass
@@ -45,6 +47,8 @@ ALLOWED_WORDS = frozenset(
 )
 STAGE_MARK = re.compile(r"^# @stage (\w+)\s*$", re.MULTILINE)
 STAGES = ("build", "settle", "glue", "pretilt", "tilt", "flow", "measure", "finish")
+# The stages that make the pile, before anything depends on the angle (pretilt does).
+PILE_STAGES = ("build", "settle", "glue")
 # The creep monitor watches the lowest third of the pile (shared/notes/physics.md: the
 # creep zone is the slowest part of the flow to settle).
 CREEP_MONITOR_FRACTION = 1.0 / 3.0
@@ -219,6 +223,28 @@ def split_stages(deck: str) -> dict[str, str]:
         end = following.start() if following else len(deck)
         stages[mark.group(1)] = deck[mark.end() : end]
     return stages
+
+
+def deck_commands(text: str) -> list[str]:
+    """The command lines of a stage (comments and blank lines dropped)."""
+    return [line.strip() for line in text.splitlines() if line.strip() and line.strip()[0] != "#"]
+
+
+def pile_key(deck: str, settled_energy: float) -> str:
+    """The pile a deck makes: first 12 hex digits of sha256 of the command lines of its
+    stages before the tilt (:data:`PILE_STAGES`; comments dropped) and of the settle
+    check's limit (``steady.settled_energy``, the one setting the engine applies before
+    the tilt that the deck does not hold). Two decks with the same key make the same pile,
+    bit for bit: everything that acts before the tilt is in it by construction."""
+    stages = split_stages(deck)
+    commands = {name: deck_commands(stages.get(name, "")) for name in PILE_STAGES}
+    text = json.dumps({"stages": commands, "settled_energy": settled_energy}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def config_pile_key(config: SimulationConfig) -> str:
+    """:func:`pile_key` of the deck this configuration renders."""
+    return pile_key(render_deck(config), config.steady.settled_energy)
 
 
 def write_deck(config: SimulationConfig, path: str | Path) -> Path:

@@ -33,7 +33,7 @@ import numpy as np
 
 from lammps_heap import rundir
 from lammps_heap.config import SimulationConfig
-from lammps_heap.deck import environment, split_stages
+from lammps_heap.deck import STAGES, deck_commands, environment, split_stages
 from lammps_heap.engine.bed import BedCoverage, bed_coverage
 from lammps_heap.engine.reporters import Reporter
 from lammps_heap.engine.steady import MONITORED, SteadyDetection, detect_steady
@@ -55,11 +55,6 @@ REPLAY_COMMANDS = frozenset(
 # records a resume checks), so that each restart is written once.
 HAND_RUN_ONLY = frozenset({"restart"})
 BED_TYPE = 2  # the atom type of the glued bed (templates/heap.lmp.j2, stage glue)
-
-
-def deck_commands(text: str) -> list[str]:
-    """The command lines of a stage (comments and blank lines dropped)."""
-    return [line.strip() for line in text.splitlines() if line.strip() and line.strip()[0] != "#"]
 
 
 def _first_word(command: str) -> str:
@@ -98,14 +93,19 @@ class StopRequest:
 
 
 class HeapRun:
-    """One parameter point in one run directory."""
+    """One parameter point in one run directory. ``stop_after``: a stage name (a shared
+    pile's run, lammps_heap.rundir.pile): checkpoint at its end and stop, ``settled``."""
 
     def __init__(
         self,
         config: SimulationConfig,
         run_dir: Path,
         reporters: list[Reporter] | None = None,
+        stop_after: str | None = None,
     ) -> None:
+        if stop_after is not None and stop_after not in STAGES:
+            raise RunError(f"stop_after = {stop_after!r} is not a stage ({', '.join(STAGES)})")
+        self.stop_after = stop_after
         self.config = config
         self.run_dir = Path(run_dir).resolve()
         self.reporters = reporters if reporters is not None else []
@@ -214,6 +214,7 @@ class HeapRun:
                 status=status, message=message, lammps_message=lammps_message,
                 wall_time_s=time.monotonic() - started, protocol=self.config.protocol,
                 progress=self.progress, timings=self.timings, monitor=self.monitor,
+                origin=rundir.pile_origin(self.run_dir),
             )  # fmt: skip
             summary = rundir.finish_run(self.run_dir, document, self.monitor, write=self.rank == 0)
             self._log(f"status {status}: {message}")
@@ -273,6 +274,13 @@ class HeapRun:
                     f"bed: {self.progress.bed['grains']} grains, largest gap "
                     f"{self.progress.bed['largest_gap']:.3f} d, "
                     f"{self.progress.bed['floor_holes']} holes down to the floor"
+                )
+            if name == self.stop_after:
+                if not replayed:  # (a resume into this stage starts from its checkpoint)
+                    self._checkpoint()
+                return "settled", (
+                    f"the pile is ready: checkpoint.{self.progress.step}.restart at the end of "
+                    f"stage {name} (step {self.progress.step})"
                 )
         reason = (self.progress.steady or {}).get("reason", "")
         if self.progress.outcome == "arrested":

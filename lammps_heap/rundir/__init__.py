@@ -9,6 +9,8 @@
   :class:`RunSummary`, the typed view of it;
 - :mod:`~lammps_heap.rundir.lifecycle`: a directory made ready for a fresh run or a
   resume, and closed with its summary;
+- :mod:`~lammps_heap.rundir.pile`: a pile settled once in its own run directory, and a
+  point's directory started from its checkpoint;
 - :mod:`~lammps_heap.rundir.raw`: a point's raw data compressed to be committed.
 
 The engine writes a run directory, the analysis, the sweep and the figures read it: it sits
@@ -44,11 +46,13 @@ from lammps_heap.rundir.files import (
     FINAL_DUMP,
     FINAL_RESTART,
     FINISHED,
+    FROM_PILE,
     HAND_RESTARTS,
     LAMMPS_LOG,
     LOCK,
     MONITOR,
     OUTPUTS,
+    PILE,
     PROFILES,
     PROFILES_CG_CSV,
     PROFILES_CSV,
@@ -72,8 +76,21 @@ from lammps_heap.rundir.files import (
 )
 from lammps_heap.rundir.lifecycle import finish_run, plan_run, prepare_run_dir
 from lammps_heap.rundir.lock import is_locked, lock_holder, locked
+from lammps_heap.rundir.pile import (
+    PILE_STOP,
+    mark_pile,
+    pile_checkpoint,
+    pile_origin,
+    pile_stop_after,
+    seed_from_pile,
+)
 from lammps_heap.rundir.state import Found, finished_evidence, inspect
-from lammps_heap.rundir.summary import RunSummary, lammps_version, summary_document
+from lammps_heap.rundir.summary import (
+    RunSummary,
+    lammps_version,
+    summary_document,
+    timings_with_pile,
+)
 
 __all__ = [
     "ANALYSIS",
@@ -88,12 +105,15 @@ __all__ = [
     "FINAL_DUMP",
     "FINAL_RESTART",
     "FINISHED",
+    "FROM_PILE",
     "HAND_RESTARTS",
     "LAMMPS_LOG",
     "LOCK",
     "MONITOR",
     "OLD_SUFFIX",
     "OUTPUTS",
+    "PILE",
+    "PILE_STOP",
     "PROFILES",
     "PROFILES_CG_CSV",
     "PROFILES_CSV",
@@ -125,8 +145,12 @@ __all__ = [
     "lammps_version",
     "lock_holder",
     "locked",
+    "mark_pile",
     "merge_after_resume",
     "monitor_text",
+    "pile_checkpoint",
+    "pile_origin",
+    "pile_stop_after",
     "plan_run",
     "prepare_run_dir",
     "read_checkpoints",
@@ -134,7 +158,9 @@ __all__ = [
     "read_monitor",
     "record_path",
     "remove_checkpoint",
+    "seed_from_pile",
     "set_aside_for_resume",
     "summary_document",
+    "timings_with_pile",
     "write_checkpoint_record",
 ]

@@ -15,8 +15,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-STATUSES = ("running", "done", "arrested", "not_steady", "failed", "interrupted")
-FINISHED = ("done", "arrested", "not_steady", "failed")
+STATUSES = ("running", "done", "arrested", "not_steady", "failed", "interrupted", "settled")
+# settled: a shared pile's run, stopped with its checkpoint once the pile was made
+# (lammps_heap.rundir.pile): finished as a pile, never a point's status.
+FINISHED = ("done", "arrested", "not_steady", "failed", "settled")
 
 # The package's own files.
 SUMMARY = "summary.json"
@@ -27,6 +29,10 @@ MONITOR = "monitor.csv"
 STEADY = "steady.json"
 RUN_LOG = "run.log"
 LOCK = "run.lock"
+# A shared pile (lammps_heap.rundir.pile): PILE in the pile's run directory says what it
+# is; FROM_PILE in a point's says which pile it started from.
+PILE = "pile.json"
+FROM_PILE = "from_pile.json"
 # The analysis's (lammps_heap.analysis.results): analysis.json and its profile tables.
 ANALYSIS = "analysis.json"
 PROFILES_CSV = "profiles.csv"
@@ -78,12 +84,13 @@ OUTPUTS = {
     "final_dump": FINAL_DUMP,
     "final_restart": FINAL_RESTART,
     "state": STATE,
+    "from_pile": FROM_PILE,
 }
 # What a fresh run replaces (besides checkpoints and the parts set aside by a resume).
 RUN_FILES = (
-    SUMMARY, STATE, CONFIG, DECK, MONITOR, STEADY, RUN_LOG, LAMMPS_LOG, SERIES, PROFILES,
-    SNAPSHOTS, CONTACTS, FINAL_DUMP, FINAL_RESTART, *HAND_RESTARTS, ANALYSIS, PROFILES_CSV,
-    PROFILES_CG_CSV, *FIGURE_FILES,
+    SUMMARY, STATE, CONFIG, DECK, MONITOR, STEADY, RUN_LOG, LAMMPS_LOG, FROM_PILE, SERIES,
+    PROFILES, SNAPSHOTS, CONTACTS, FINAL_DUMP, FINAL_RESTART, *HAND_RESTARTS, ANALYSIS,
+    PROFILES_CSV, PROFILES_CG_CSV, *FIGURE_FILES,
 )  # fmt: skip
 
 

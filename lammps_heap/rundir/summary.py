@@ -26,7 +26,9 @@ from lammps_heap.rundir.checkpoints import Progress
 from lammps_heap.rundir.files import SUMMARY, read_json
 
 # Exit status of ``lammps-heap run`` per run status (docs, "Commands").
-EXIT_STATUS = {"done": 0, "failed": 1, "arrested": 3, "not_steady": 3, "interrupted": 130}
+EXIT_STATUS = {
+    "done": 0, "failed": 1, "arrested": 3, "not_steady": 3, "interrupted": 130, "settled": 0,
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -83,12 +85,14 @@ class SteadyVerdict:
 class RunSummary(Mapping[str, Any]):
     """A run's outcome (RUN_DIR/summary.json).
 
-    status: ``done``, ``arrested``, ``not_steady``, ``failed`` or ``interrupted``;
+    status: ``done``, ``arrested``, ``not_steady``, ``failed`` or ``interrupted``
+    (``settled``: a shared pile's run, lammps_heap.rundir.pile);
     message: what happened, in words; lammps_message: LAMMPS's ERROR line of a failed run.
     steps, timings, steady: typed views of their sections (None where the run never got
     there: a run process killed before it wrote them). bed, walls: the glued bed's coverage
     and the mean number of grains on each sidewall, as written. outputs: each output file's
-    path, by role (``profiles``, ``dump``, ``monitor``, ...).
+    path, by role (``profiles``, ``dump``, ``monitor``, ...). settled_in: the shared pile
+    the run started from (``piles/<key>`` of its sweep), None when it settled its own.
     """
 
     run_dir: Path
@@ -104,6 +108,7 @@ class RunSummary(Mapping[str, Any]):
     bed: dict[str, Any] | None = None
     walls: dict[str, float] | None = None
     outputs: dict[str, Path] = field(default_factory=dict)
+    settled_in: str | None = None
     document: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     # ------------------------------------------------------------------ reading
@@ -123,7 +128,7 @@ class RunSummary(Mapping[str, Any]):
             lammps_heap_version=str(doc.get("lammps_heap_version", "")),
             lammps_version=str(doc.get("lammps_version", "")), steps=steps,
             timings=timings, steady=steady, bed=doc.get("bed"), walls=doc.get("walls"),
-            outputs=outputs, document=dict(doc),
+            outputs=outputs, settled_in=doc.get("settled_in"), document=dict(doc),
         )  # fmt: skip
 
     @classmethod
@@ -220,6 +225,17 @@ def lammps_version() -> str:
         return "unknown"
 
 
+def timings_with_pile(
+    origin: dict[str, Any] | None, timings: dict[str, dict[str, float]]
+) -> dict[str, dict[str, float]]:
+    """A run's stage timings with those of the stages its shared pile ran (``origin``:
+    its from_pile.json; a run started from a pile replays them without running them)."""
+    if not origin or not isinstance(origin.get("timings"), dict):
+        return timings
+    earlier = {k: v for k, v in origin["timings"].items() if isinstance(v, dict)}
+    return {**earlier, **{k: v for k, v in timings.items() if k not in earlier}}
+
+
 def summary_document(
     *,
     status: str,
@@ -230,11 +246,15 @@ def summary_document(
     progress: Progress,
     timings: dict[str, dict[str, float]],
     monitor: list[dict[str, float]],
+    origin: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """summary.json's document from what the engine knows at the end of a run (``timings``:
     per stage, wall_time_s and steps; ``monitor``: the sampled series), all but its
     ``outputs``, which :func:`~lammps_heap.rundir.lifecycle.finish_run` adds once the files
-    are final. The averaging window is given for a ``done`` run only."""
+    are final. The averaging window is given for a ``done`` run only. ``origin``: the
+    from_pile.json of a run started from a shared pile (its stages' timings join the
+    run's, and ``settled_in`` names it)."""
+    timings = timings_with_pile(origin, timings)
     steps_run = sum(t["steps"] for t in timings.values())
     run_wall = sum(t["wall_time_s"] for t in timings.values())
     window = None
@@ -248,7 +268,7 @@ def summary_document(
             "mean_grains_on_wall_lo": float(np.mean([r["n_wall_lo"] for r in tail])),
             "mean_grains_on_wall_hi": float(np.mean([r["n_wall_hi"] for r in tail])),
         }
-    return {
+    document = {
         "status": status,
         "message": message,
         "lammps_message": lammps_message,
@@ -272,3 +292,6 @@ def summary_document(
             "stages": timings,
         },
     }
+    if origin:
+        document["settled_in"] = origin.get("pile")
+    return document
