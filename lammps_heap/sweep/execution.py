@@ -33,12 +33,19 @@ from lammps_heap.sweep.results import analyse_point, gather_results
 from lammps_heap.sweep.store import (
     CHILD_LOG,
     FINISHED_OK,
+    PILES_DIR,
     Job,
+    PileJob,
     adopt_older_points,
+    fail_from_pile,
+    pile_command,
     plan_jobs,
+    plan_piles,
     point_command,
     prepare_store,
     retry_from_checkpoint,
+    seeded_command,
+    starts_from_zero,
     stored,
     write_index,
 )
@@ -62,14 +69,10 @@ _STOPPING: set[str] = set()
 _LOCK = threading.Lock()
 
 
-def run_point_task(
-    run_dir: str, key: str, sweep_id: str, retry_failed: bool, ranks: int = 1
-) -> dict:
-    """The Dask task of a point: wait for its directory to be free (a previous attempt
-    whose worker died checkpoints on the SIGTERM it got), decide what to run from what
-    the directory holds, and run it (:func:`run_point_process`). A point still locked
-    after LOCK_WAIT_S is left alone (``running``)."""
-    path = Path(run_dir)
+def _wait_for_lock(path: Path, key: str, sweep_id: str) -> dict | None:
+    """Wait for ``path`` to be free (a previous attempt whose worker died checkpoints on
+    the SIGTERM it got): None once it is, else the task's result (the sweep was stopped,
+    or the directory is still locked after LOCK_WAIT_S: left alone)."""
     deadline = time.monotonic() + LOCK_WAIT_S
     while rundir.is_locked(path):
         with _LOCK:
@@ -79,7 +82,43 @@ def run_point_task(
             found = rundir.inspect(path, verify=False)
             return {"key": key, "status": found.status, "message": found.note}
         time.sleep(min(POLL_S, LOCK_WAIT_S))
-    command = point_command(path, retry_failed, ranks)
+    return None
+
+
+def run_point_task(
+    run_dir: str, key: str, sweep_id: str, retry_failed: bool, ranks: int = 1,
+    pile: str | None = None, pile_result: dict | None = None,
+) -> dict:  # fmt: skip
+    """The Dask task of a point: wait for its directory to be free (a previous attempt
+    whose worker died checkpoints on the SIGTERM it got), decide what to run from what
+    the directory holds, and run it (:func:`run_point_process`). A point still locked
+    after LOCK_WAIT_S is left alone (``running``). ``pile``: the shared pile a point that
+    starts from step 0 starts from (its task, :func:`run_pile_task`, ran before this
+    one: ``pile_result``); a point whose pile failed fails with its message, one whose
+    pile did not get settled (stopped, held elsewhere) is not started."""
+    path = Path(run_dir)
+    waited = _wait_for_lock(path, key, sweep_id)
+    if waited is not None:
+        return waited
+    if pile is not None and starts_from_zero(path, retry_failed):
+        pile_path = Path(pile)
+        found = stored(pile_path)
+        if found.status == "settled":
+            force = stored(path).status in ("failed", "damaged")
+            seeded = seeded_command(path, pile_path, force, ranks)
+            return run_point_process(seeded, run_dir, key, sweep_id)
+        if found.status in ("failed", "damaged"):
+            summary = fail_from_pile(path, pile_path)
+            return {"key": key, **summary}
+        said = (pile_result or {}).get("message") or found.note
+        message = f"its pile {PILES_DIR}/{pile_path.name} is {found.status}: {said}"
+        return {"key": key, "status": "not_started", "message": message}
+    return _run_command(path, point_command(path, retry_failed, ranks), key, sweep_id)
+
+
+def _run_command(path: Path, command: list[str] | None, key: str, sweep_id: str) -> dict:
+    """Run what a directory calls for (None: nothing, it says why); a killed run retried
+    from its checkpoint keeps its failure as summary.failed.json."""
     if command is None:
         found = rundir.inspect(path, verify=False)
         return {"key": key, "status": found.status, "message": found.note}
@@ -88,7 +127,21 @@ def run_point_task(
             retry_from_checkpoint(path)
         except RunInProgress as exc:
             return {"key": key, "status": "running", "message": str(exc)}
-    return run_point_process(command, run_dir, key, sweep_id)
+    return run_point_process(command, str(path), key, sweep_id)
+
+
+def run_pile_task(
+    run_dir: str, key: str, sweep_id: str, retry_failed: bool, ranks: int = 1
+) -> dict:
+    """The Dask task of a shared pile (lammps_heap.sweep.store.PileJob): as a point's
+    (:func:`run_point_task`), but its run stops once the pile is settled; a settled pile
+    is not run again, a pile a live process holds is left alone."""
+    path = Path(run_dir)
+    task = f"pile-{key}"
+    waited = _wait_for_lock(path, task, sweep_id)
+    if waited is not None:
+        return waited
+    return _run_command(path, pile_command(path, retry_failed, ranks), task, sweep_id)
 
 
 def _identity(path: Path) -> tuple[int, int, int] | None:
@@ -383,10 +436,12 @@ def execute_jobs(
     verbose: bool | None = None,
     notes: dict[str, str] | None = None,
     ranks: int = 1,
+    piles: list[PileJob] | None = None,
 ) -> tuple[dict[str, str], dict[str, str], bool]:
     """Run the jobs as Dask tasks; keep index.json current. Returns (status, messages,
     interrupted?). Ctrl-C (or SIGTERM) asks every running point to checkpoint and stop,
-    waits for them, and closes the cluster; every point stays resumable."""
+    waits for them, and closes the cluster; every point stays resumable. ``piles``: the
+    shared piles, each a task of its own that the tasks of its points wait for."""
     status, notes = dict(status), dict(notes or {})
     sweep_id = uuid.uuid4().hex
     hidden = _caller_script_hidden()
@@ -398,15 +453,24 @@ def execute_jobs(
         raise
     progress = _Progress(len(jobs), verbose)
     futures: dict[Any, Job] = {}
+    pile_futures: dict[Path, Any] = {}
     lost: set[str] = set()  # points whose task died with its workers: the directory says
     interrupted = False
     try:
+        for pile in piles or []:
+            pile_futures[pile.run_dir] = client.submit(
+                run_pile_task, str(pile.run_dir), pile.key, sweep_id, pile.retry_failed, ranks,
+                key=f"lammps-heap-pile-{pile.key}-{sweep_id[:8]}", pure=False, retries=0,
+            )  # fmt: skip
         for job in jobs:
             status[job.point.key] = "queued"
+            shared = {}
+            if job.pile is not None and job.pile in pile_futures:
+                shared = {"pile": str(job.pile), "pile_result": pile_futures[job.pile]}
             future = client.submit(
                 run_point_task, str(job.run_dir), job.point.key, sweep_id, job.retry_failed,
                 ranks, key=f"lammps-heap-{job.point.key}-{sweep_id[:8]}", pure=False,
-                retries=0,
+                retries=0, **shared,
             )  # fmt: skip
             futures[future] = job
         write_index(sweep, out, status, notes)
@@ -444,7 +508,7 @@ def execute_jobs(
         progress.close()
         logger.warning("stopping: running points checkpoint and stop "
                        "(Ctrl-C again to leave at once)")  # fmt: skip
-        _stop(client, sweep_id, list(futures))
+        _stop(client, sweep_id, [*futures, *pile_futures.values()])
     finally:
         progress.close()
         _close(client, cluster)
@@ -512,6 +576,7 @@ def run_sweep(
     results: bool = True,
     figures: bool = True,
     ranks: int = 1,
+    share_settle: bool | None = None,
 ) -> SweepReport:
     """Run every point of ``sweep`` not finished yet into ``out`` (each on ``ranks`` MPI
     ranks); then analyse every finished point, gather the results and draw the figures.
@@ -520,6 +585,9 @@ def run_sweep(
     address of a running Dask scheduler; ``retry_failed`` reruns failed and damaged points;
     ``verbose``: a progress bar (None: on a terminal or in a notebook; ``quiet=True`` is
     ``verbose=False``). What happens is logged (``logging``, INFO: a line per point).
+    ``share_settle``: the points still to start that make the same pile settle it once
+    (SWEEP_DIR/piles/<key>) and start from it (None: the sweep file's ``share_settle``,
+    true by default; False: every point settles its own).
     """
     if quiet:
         verbose = False
@@ -544,6 +612,11 @@ def run_sweep(
     prepare_store(sweep, out)
     notes: dict[str, str] = {}
     jobs, status = plan_jobs(sweep, out, retry_failed, notes)
+    piles: list[PileJob] = []
+    if sweep.share_settle if share_settle is None else share_settle:
+        jobs, piles = plan_piles(out, jobs, retry_failed, notes)
+        for pile in piles:
+            logger.info(f"sweep: pile {pile.name} settled once for {len(pile.points)} points")
     write_index(sweep, out, status, notes)
     interrupted = False
     if jobs:
@@ -553,7 +626,7 @@ def run_sweep(
         with _Interrupt():
             status, notes, interrupted = execute_jobs(
                 sweep, out, jobs, status, workers=workers, scheduler=scheduler,
-                verbose=verbose, notes=notes, ranks=ranks,
+                verbose=verbose, notes=notes, ranks=ranks, piles=piles,
             )  # fmt: skip
     messages: list[str] = []
     if not interrupted and results:

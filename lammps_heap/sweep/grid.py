@@ -8,7 +8,9 @@ when there is none), the ``[axes]`` grid and the replicas; each is the base with
 point's values applied as overrides (lammps_heap.config.overrides, as ``--set`` is).
 Every point's configuration is built and validated before anything runs. An optional
 ``[analysis]`` table says which profiles the results take their fits from
-(:class:`SweepAnalysis`); it is not part of any point's configuration or hash.
+(:class:`SweepAnalysis`); it is not part of any point's configuration or hash. Nor is
+``share_settle = false`` (top level; default true), which settles every point's own pile
+instead of once per pile (lammps_heap.sweep.store, "piles").
 
 A point's hash is the first 12 hex digits of sha256 of the sorted JSON of its resolved
 configuration (``SimulationConfig.to_dict()``; after signac): it names the point's run
@@ -41,6 +43,7 @@ from lammps_heap.errors import ConfigError, did_you_mean
 
 REPLICAS = "replicas"
 SWEEP_TABLES = ("base", "axes", "points", "analysis")
+SHARE_SETTLE = "share_settle"  # a top-level key: points of one pile settle it once
 PROFILE_KINDS = ("binned", "coarse_grained")
 LAMBDA_READINGS = ("lambda_below_h", "lambda_top", "lambda")  # of analysis.results.READINGS
 ANALYSIS_SETTINGS = ("profiles", "kernel", "width", "reading", "solid_fraction")
@@ -125,6 +128,7 @@ class Sweep:
     replicas: int
     points: tuple[SweepPoint, ...]
     analysis: SweepAnalysis = SweepAnalysis()
+    share_settle: bool = True
 
 
 def config_hash(config_dict: dict[str, Any]) -> str:
@@ -157,9 +161,13 @@ def sweep_from_dict(
 ) -> Sweep:
     """Expand and validate a sweep given as a TOML-shaped dict (see the module doc)."""
     for name in data:
-        if name not in SWEEP_TABLES:
-            rule = "unknown table; a sweep file has [base], [axes], [[points]] and [analysis]"
-            raise ConfigError(name, "...", rule + did_you_mean(name, SWEEP_TABLES))
+        if name not in (*SWEEP_TABLES, SHARE_SETTLE):
+            rule = ("unknown table; a sweep file has [base], [axes], [[points]] and [analysis] "
+                    "(and share_settle = true|false)")  # fmt: skip
+            raise ConfigError(name, "...", rule + did_you_mean(name, (*SWEEP_TABLES, SHARE_SETTLE)))
+    share_settle = data.get(SHARE_SETTLE, True)
+    if not isinstance(share_settle, bool):
+        raise ConfigError(SHARE_SETTLE, share_settle, "must be true or false")
     analysis_table = data.get("analysis", {})
     if not isinstance(analysis_table, dict):
         raise ConfigError("analysis", analysis_table,
@@ -254,5 +262,5 @@ def sweep_from_dict(
         points.append(point)
     return Sweep(
         source=source, axes=tuple(names), replicas=replicas, points=tuple(points),
-        analysis=analysis,
+        analysis=analysis, share_settle=share_settle,
     )  # fmt: skip

@@ -4,6 +4,11 @@ SWEEP_DIR/points/<hash>/ is the run directory of one point (lammps_heap.rundir) 
 point.json (its axis values, replica, seed and group) beside it; SWEEP_DIR/index.json lists
 every point with its status. What a point's directory holds decides what runs next
 (:func:`plan_jobs`, and again in the task itself, :func:`point_command`).
+
+SWEEP_DIR/piles/<key>/ is a shared pile (lammps_heap.rundir.pile): the points still to
+start whose decks agree before the tilt (lammps_heap.deck.pile_key) settle it once there
+and start from its checkpoint (:func:`plan_piles`). A pile directory is not a point: the
+index and the results do not list it.
 """
 
 from __future__ import annotations
@@ -13,18 +18,19 @@ import logging
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from lammps_heap import rundir
 from lammps_heap.config import SimulationConfig, load_config, to_toml
-from lammps_heap.errors import ConfigError, LammpsHeapError, spell
+from lammps_heap.errors import ConfigError, LammpsHeapError, RunInProgress, spell
 from lammps_heap.sweep.grid import Sweep, SweepPoint
 
 logger = logging.getLogger(__name__)
 
 POINTS_DIR = "points"
+PILES_DIR = "piles"
 INDEX = "index.json"
 POINT_JSON = "point.json"
 CHILD_LOG = "sweep-run.log"  # the run process's stdout and stderr, appended per attempt
@@ -160,6 +166,7 @@ class Job:
     run_dir: Path
     resume: bool
     retry_failed: bool = False
+    pile: Path | None = None  # the shared pile it starts from (a fresh start only)
 
     def command(self) -> list[str]:
         return _command(self.run_dir, resume=self.resume, force=self.retry_failed)
@@ -225,6 +232,120 @@ def point_command(run_dir: Path, retry_failed: bool, ranks: int = 1) -> list[str
             return _command(run_dir, resume=True, force=False, ranks=ranks)
         return _command(run_dir, resume=False, force=True, ranks=ranks)
     return _command(run_dir, resume=found.status == "interrupted", force=False, ranks=ranks)
+
+
+def starts_from_zero(run_dir: Path, retry_failed: bool) -> bool:
+    """Whether a point's next run starts at step 0 (nothing of its own to go on from):
+    pending, stopped before its first checkpoint, or failed or damaged and rerun from
+    scratch by ``retry_failed``. Such a point can start from a shared pile instead."""
+    found = rundir.inspect(run_dir, check_lock=False, verify=False)
+    if found.status == "pending":
+        return True
+    if found.status == "interrupted":
+        return found.resume is None
+    if found.status in ("failed", "damaged"):
+        return retry_failed and not _killed_with_checkpoint(run_dir)
+    return False
+
+
+@dataclass(frozen=True)
+class PileJob:
+    """A shared pile to settle: its key, its run directory (SWEEP_DIR/piles/<key>), the
+    configuration it is run with (its first point's: every point of the pile renders the
+    same deck before the tilt) and the points that start from it."""
+
+    key: str
+    run_dir: Path
+    config: SimulationConfig
+    points: tuple[str, ...]
+    retry_failed: bool = False
+
+    @property
+    def name(self) -> str:
+        return f"{PILES_DIR}/{self.key}"
+
+
+def pile_dir(out: Path, key: str) -> Path:
+    return Path(out) / PILES_DIR / key
+
+
+def plan_piles(
+    out: Path, jobs: list[Job], retry_failed: bool, notes: dict[str, str] | None = None
+) -> tuple[list[Job], list[PileJob]]:
+    """Share the settle: the jobs that start from step 0 (:func:`starts_from_zero`) are
+    grouped by pile key (lammps_heap.deck.config_pile_key); a group of two or more, or
+    one whose pile directory exists already, gets a :class:`PileJob` and its jobs start
+    from that pile. A pile that a live process holds is left alone, and so are its
+    points (not run: ``notes`` says why). Returns the jobs (those of a held pile left
+    out) and the piles to run; each pile's directory gets pile.json and its
+    configuration."""
+    from lammps_heap.deck import config_pile_key
+
+    groups: dict[str, list[Job]] = {}
+    for job in jobs:
+        if not job.resume and starts_from_zero(job.run_dir, retry_failed):
+            groups.setdefault(config_pile_key(job.point.config), []).append(job)
+    sharing: dict[str, Path] = {}
+    held: set[str] = set()
+    piles = []
+    for key, members in groups.items():
+        path = pile_dir(out, key)
+        if len(members) < 2 and not path.exists():
+            continue
+        names = [j.point.key for j in members]
+        if rundir.is_locked(path):
+            note = str(RunInProgress(f"its pile {PILES_DIR}/{key}", rundir.lock_holder(path)))
+            for name in names:
+                held.add(name)
+                if notes is not None:
+                    notes[name] = note + ": left alone"
+            continue
+        path.mkdir(parents=True, exist_ok=True)
+        rundir.mark_pile(path, key, f"{PILES_DIR}/{key}", names)
+        if not (path / rundir.CONFIG).exists():
+            rundir.atomic_write_text(path / rundir.CONFIG, to_toml(members[0].point.config))
+        piles.append(PileJob(key, path, members[0].point.config, tuple(names), retry_failed))
+        sharing.update({name: path for name in names})
+    planned = [
+        replace(job, pile=sharing.get(job.point.key)) for job in jobs if job.point.key not in held
+    ]
+    return planned, piles
+
+
+def pile_command(run_dir: Path, retry_failed: bool, ranks: int = 1) -> list[str] | None:
+    """The run command of a pile (as :func:`point_command`): None once it is settled."""
+    if rundir.inspect(run_dir, check_lock=False, verify=False).status == "settled":
+        return None
+    return point_command(run_dir, retry_failed, ranks)
+
+
+def seeded_command(run_dir: Path, pile: Path, force: bool, ranks: int = 1) -> list[str]:
+    """The run command of a point that starts from the settled pile ``pile``."""
+    command = _command(run_dir, resume=False, force=force, ranks=ranks)
+    return [*command, "--pile", str(pile)]
+
+
+def fail_from_pile(run_dir: Path, pile: Path) -> dict[str, Any]:
+    """A point whose pile failed fails with the pile's message (its summary.json says so;
+    ``--retry-failed`` reruns the pile, then the point). Returns the summary; a point a
+    live process holds is left alone (``running``)."""
+    found = rundir.inspect(pile, verify=False)
+    summary = rundir.read_json(pile / rundir.SUMMARY) or {}
+    marker = rundir.read_json(pile / rundir.PILE) or {}
+    name = str(marker.get("name") or pile.name)
+    doc = {
+        "status": "failed",
+        "message": f"its pile {name} {found.status}: {found.note or summary.get('message', '')}",
+        "lammps_message": summary.get("lammps_message", ""),
+        "settled_in": name,
+    }
+    try:
+        with rundir.locked(run_dir, create=False):
+            rundir.atomic_write_json(run_dir / rundir.SUMMARY, doc)
+            rundir.append_run_log(run_dir, f"status failed: {doc['message']}")
+    except RunInProgress as exc:
+        return {"status": "running", "message": str(exc)}
+    return doc
 
 
 def retry_from_checkpoint(run_dir: Path) -> None:
