@@ -35,6 +35,18 @@ def wait_for(predicate: Callable[[], bool], timeout: float = 120.0, what: str = 
     raise AssertionError(f"timed out waiting for {what or 'the condition'}")
 
 
+def lock_holder(run_dir: Path) -> subprocess.Popen:
+    """Another process that holds ``run_dir``'s lock (for two minutes, or until killed)."""
+    code = (
+        "import sys, time\nfrom lammps_heap import rundir\n"
+        "with rundir.locked(sys.argv[1]):\n    print('locked', flush=True)\n    time.sleep(120)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code, str(run_dir)], stdout=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "locked"
+    return proc
+
+
 @pytest.fixture
 def tiny_config_path() -> Path:
     return TINY

@@ -18,7 +18,7 @@ from lammps_heap import rundir
 from lammps_heap import sweep as sw
 from lammps_heap.outputs import split_blocks
 
-from .conftest import DATA, wait_for
+from .conftest import DATA, lock_holder, wait_for
 
 RESUME = DATA / "resume.toml"
 # resume.toml as the [base] of a sweep file: the points have its configuration.
@@ -187,17 +187,6 @@ def test_a_finished_run_with_damaged_state_and_summary_is_not_rerun(straight, tm
 
 
 # ------------------------------------------------------------------------- item 3
-def _holder(run_dir: Path) -> subprocess.Popen:
-    code = (
-        "import sys, time\nfrom lammps_heap import rundir\n"
-        "with rundir.locked(sys.argv[1]):\n    print('locked', flush=True)\n    time.sleep(120)\n"
-    )
-    proc = subprocess.Popen([sys.executable, "-c", code, str(run_dir)], stdout=subprocess.PIPE,
-                            text=True)  # fmt: skip
-    assert proc.stdout is not None and proc.stdout.readline().strip() == "locked"
-    return proc
-
-
 def test_a_rerun_leaves_a_point_that_is_still_running_alone(tmp_path, monkeypatch):
     sweep_file = tmp_path / "one.toml"
     sweep_file.write_text(ONE_POINT)
@@ -207,7 +196,7 @@ def test_a_rerun_leaves_a_point_that_is_still_running_alone(tmp_path, monkeypatc
     point = sw.point_dir(out, sweep.points[0])
     (point / "summary.json").write_text('{"status": "interrupted"}\n')
     (point / "state.json").write_text('{"checkpoint": 20000, "step": 20000}\n')
-    holder = _holder(point)
+    holder = lock_holder(point)
     try:
         before = _snapshot(point)
         jobs, status = sw.plan_jobs(sweep, out, retry_failed=True)
@@ -336,7 +325,7 @@ def test_a_failed_point_killed_with_a_checkpoint_is_resumed_by_retry_failed(kill
 
 def test_run_point_process_keeps_the_summary_of_a_live_point(tmp_path):
     (tmp_path / "summary.json").write_text('{"status": "interrupted", "message": "earlier"}\n')
-    holder = _holder(tmp_path)
+    holder = lock_holder(tmp_path)
     try:
         refused = [sys.executable, "-c", "import sys; sys.exit(2)"]
         result = sw.run_point_process(refused, str(tmp_path), "abc", "sweep-live")
@@ -390,3 +379,44 @@ def test_a_bed_that_takes_every_grain_fails_the_run_instead_of_reporting_a_flow(
     assert summary["status"] == "failed"
     assert "the bed took all 80 grains" in summary["message"]
     assert "tilt" not in summary["timings"]["stages"]
+
+
+@pytest.mark.slow
+@pytest.mark.lammps
+def test_kill_9_of_a_sweep_while_its_pile_settles_resumes_the_pile(straight, tmp_path):
+    # Two angles of one pile: the sweep settles it once, in piles/<key>; killed then, the
+    # pile checkpoints and stops, and a rerun resumes the pile and then runs both points.
+    sweep_file = tmp_path / "two.toml"
+    sweep_file.write_text(SWEEP + '[axes]\n"protocol.theta" = [34.0, 30.0]\n')
+    sweep = sw.load_sweep(sweep_file)
+    out = tmp_path / "store"
+    proc = _start_sweep(sweep_file, out)
+
+    def settling() -> bool:
+        states = list((out / "piles").glob("*/state.json"))
+        state = rundir.read_json(states[0]) if states else None
+        return bool(state) and state["stage"] == "settle" and state["step"] >= 40_000
+
+    try:
+        wait_for(settling, what="the pile's settle")
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate(timeout=60)
+    (pile,) = (out / "piles").iterdir()
+    wait_for(lambda: not _run_processes(pile) and not rundir.is_locked(pile), timeout=60,
+              what="the pile's process to stop")  # fmt: skip
+    assert rundir.read_json(pile / "summary.json")["status"] == "interrupted"
+    stopped_at = rundir.read_json(pile / "state.json")["step"]
+    assert stopped_at < 160_000
+    points = [out / "points" / p.key for p in sweep.points]
+    assert not any((p / "state.json").exists() for p in points)  # none had started
+    result = _cli("sweep", str(sweep_file), "--out", str(out), "--workers", "1")
+    assert result.returncode == 0, result.stderr
+    assert f"resumed at step {stopped_at}" in (pile / "run.log").read_text()
+    assert rundir.read_json(pile / "summary.json")["status"] == "settled"
+    assert [p.name for p in (out / "piles").iterdir()] == [pile.name]
+    for point in points:
+        summary = rundir.read_json(point / "summary.json")
+        assert summary["status"] == "done" and summary["settled_in"] == f"piles/{pile.name}"
+    # the 34-degree point has every block, sample and monitor line of a straight run
+    _same_as_straight(points[0], straight)

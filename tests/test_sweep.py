@@ -21,6 +21,8 @@ from lammps_heap import cli, rundir
 from lammps_heap import sweep as sw
 from lammps_heap.errors import ConfigError
 
+from .conftest import lock_holder
+
 # The tiny heap of tests/data/tiny.toml with a fixed protocol: ~3-4 s a point.
 TINY_BASE = """
 [base.grains]
@@ -446,3 +448,166 @@ def test_results_parquet_is_written_only_where_pyarrow_is_installed(tmp_path, mo
     # without pyarrow: results.csv alone, and the parquet copy of an earlier save is gone
     assert "parquet" not in paths and not (tmp_path / "results.parquet").exists()
     assert pd.read_csv(paths["results"]).equals(table)
+
+
+# ------------------------------------------------------------------------- shared piles
+def _plan(sweep: sw.Sweep, out: Path) -> tuple[list[sw.Job], list[sw.PileJob], dict[str, str]]:
+    sw.prepare_store(sweep, out)
+    notes: dict[str, str] = {}
+    jobs, _ = sw.plan_jobs(sweep, out, retry_failed=False, notes=notes)
+    jobs, piles = sw.plan_piles(out, jobs, retry_failed=False, notes=notes)
+    return jobs, piles, notes
+
+
+def test_points_share_a_pile_exactly_when_their_decks_agree_before_the_tilt(tmp_path, monkeypatch):
+    from lammps_heap.deck import config_pile_key
+
+    data = _tiny(**{"protocol.theta": [30.0, 34.0], "replicas": 2})
+    data["points"] = [{}, {"grains.count": 90}, {"output.dump_every": 10000}]
+    sweep = sw.sweep_from_dict(data)
+    assert sweep.share_settle and len(sweep.points) == 12
+    keys = {p.key: config_pile_key(p.config) for p in sweep.points}
+    # the angle and the settings read after the tilt leave the pile alone; the seed and
+    # the grain count make another one
+    by_pile: dict[str, set] = {}
+    for p in sweep.points:
+        by_pile.setdefault(keys[p.key], set()).add((p.config.grains.count, p.config.protocol.seed))
+    assert sorted(len(v) for v in by_pile.values()) == [1, 1, 1, 1]
+    assert len(by_pile) == 4  # (80 or 90 grains) x (2 seeds)
+    base = sweep.points[0].config
+    for setting, value in [("steady.settled_energy", 0.05), ("output.contacts", True),
+                           ("material.mu_w", 0.3)]:  # fmt: skip
+        other = sw.sweep_from_dict(_tiny(**{setting: [value]})).points[0].config
+        assert config_pile_key(other) != config_pile_key(base), setting
+    out = tmp_path / "store"
+    jobs, piles, _ = _plan(sweep, out)
+    assert sorted(len(p.points) for p in piles) == [2, 2, 4, 4]
+    for job in jobs:
+        assert job.pile == out / "piles" / keys[job.point.key]
+    assert sorted(p.name for p in (out / "piles").iterdir()) == sorted(by_pile)
+    marker = rundir.read_json(piles[0].run_dir / "pile.json")
+    assert marker["stop_after"] == "glue" and marker["name"] == f"piles/{piles[0].key}"
+    # a pile of one point is no pile; the setting off shares nothing
+    lone = sw.sweep_from_dict(_tiny(**{"protocol.theta": [30.0], "protocol.seed": [1, 2]}))
+    jobs, piles, _ = _plan(lone, tmp_path / "lone")
+    assert piles == [] and all(j.pile is None for j in jobs)
+    off = sw.sweep_from_dict({**_tiny(**{"protocol.theta": [30.0, 34.0]}), "share_settle": False})
+    assert not off.share_settle
+    with pytest.raises(ConfigError, match="true or false"):
+        sw.sweep_from_dict({**_tiny(**{"protocol.theta": [30.0]}), "share_settle": "yes"})
+    # a pile that a live process holds is not run twice: its points are left alone
+    two = sw.sweep_from_dict(_tiny(**{"protocol.theta": [30.0, 34.0]}))
+    out = tmp_path / "held"
+    pile = out / "piles" / config_pile_key(two.points[0].config)
+    holder = lock_holder(pile)
+    try:
+        jobs, piles, notes = _plan(two, out)
+        assert jobs == [] and piles == []
+        assert all(f"pid {holder.pid}" in notes[p.key] for p in two.points)
+        report = sw.run_sweep(two, out, workers=1, quiet=True, figures=False)
+        assert report.ran == 0 and report.exit_code == 130
+        for entry in json.loads((out / "index.json").read_text())["points"]:
+            assert entry["status"] == "pending" and f"piles/{pile.name}" in entry["message"]
+        monkeypatch.setattr(sw.execution, "LOCK_WAIT_S", 0.5)
+        result = sw.run_pile_task(str(pile), pile.name, "sweep-x", False)
+        assert result["status"] == "running"
+        assert sorted(p.name for p in pile.iterdir()) == ["run.lock"]
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+# Three angles of one tiny pile (the issue's example), and two of a pile whose grains
+# leave the box.
+SHARED = TINY_BASE + "".join(
+    f"[[points]]\nprotocol.theta = {theta}\nprotocol.initial_speed = {speed}\n"
+    for theta, speed in [(30.0, 1.0), (32.0, 1.0), (34.0, 1.0), (30.0, 1000.0), (34.0, 1000.0)]
+)
+
+
+@pytest.fixture(scope="module")
+def shared(tmp_path_factory) -> tuple[Path, Path, sw.Sweep]:
+    """The same six points swept with the shared settle and without (one worker each)."""
+    root = tmp_path_factory.mktemp("shared")
+    sweep = sw.load_sweep(_write(root / "shared.toml", SHARED))
+    with_piles = sw.run_sweep(sweep, root / "piles", workers=1, quiet=True, figures=False)
+    straight = sw.run_sweep(
+        sweep, root / "straight", workers=1, quiet=True, figures=False, share_settle=False
+    )
+    assert with_piles.exit_code == straight.exit_code == 1  # the two of the bad pile fail
+    return root / "piles", root / "straight", sweep
+
+
+def _flowing(sweep: sw.Sweep) -> list[sw.SweepPoint]:
+    return [p for p in sweep.points if p.config.protocol.initial_speed == 1.0]
+
+
+@pytest.mark.lammps
+@pytest.mark.slow
+def test_a_pile_settled_once_gives_its_angles_the_straight_runs_results(shared):
+    out, straight, sweep = shared
+    assert not (straight / "piles").exists()  # the setting off: straight runs
+    (good,) = [p for p in (out / "piles").iterdir()
+               if rundir.read_json(p / "summary.json")["status"] == "settled"]  # fmt: skip
+    assert len(list((out / "piles").iterdir())) == 2
+    pile = rundir.read_json(good / "summary.json")
+    assert pile["steps"]["final"] == 160000 and pile["steps"]["tilt"] is None
+    pile_log = (good / "log.lammps").read_text()
+    results = pd.read_csv(out / "results.csv").set_index("hash")
+    reference = pd.read_csv(straight / "results.csv").set_index("hash")
+    for point in _flowing(sweep):
+        run_dir, ref_dir = out / "points" / point.key, straight / "points" / point.key
+        summary, ref = (rundir.read_json(d / "summary.json") for d in (run_dir, ref_dir))
+        assert summary["status"] == "done" and summary["settled_in"] == f"piles/{good.name}"
+        assert "settled_in" not in ref
+        assert summary["steps"] == ref["steps"]
+        # LAMMPS settled the pile once: the point's settle is the pile's (its timings, its
+        # log), then it read the pile's checkpoint and went on
+        assert summary["timings"]["stages"]["settle"] == pile["timings"]["stages"]["settle"]
+        log = (run_dir / "log.lammps").read_text()
+        assert log.startswith(pile_log)
+        own = log[len(pile_log) :]  # what LAMMPS ran for this point: from the tilt on
+        assert own.startswith("read_restart    checkpoint.160000.restart")
+        chunks = (summary["steps"]["final"] - 160000) // 2000  # thermo_every
+        assert own.count("Loop time of") == chunks
+        assert pile_log.count("Loop time of") == 160000 // 2000
+        assert "resumed at step 160000 in stage glue" in (run_dir / "run.log").read_text()
+        # the same pile at the tilt: monitor.csv up to it and the first snapshot (step
+        # 160000, sorted by id) are the straight run's, number for number
+        monitor, _ = rundir.read_monitor(run_dir / "monitor.csv")
+        ref_monitor, _ = rundir.read_monitor(ref_dir / "monitor.csv")
+        assert [r["step"] for r in monitor] == [r["step"] for r in ref_monitor]
+        assert monitor[:80] == ref_monitor[:80]  # steps 2000..160000
+        assert monitor[79]["step"] == 160000 and monitor[80:] != ref_monitor[80:]
+        from lammps_heap.outputs import split_blocks
+
+        first = split_blocks((run_dir / "grains.dump").read_text(), "dump")[1][0]
+        ref_first = split_blocks((ref_dir / "grains.dump").read_text(), "dump")[1][0]
+        assert first[0] == 160000 and first == ref_first
+        # after the tilt the atoms are in another order (a restart): the same results
+        # within their errors, not bit for bit
+        row, ref_row = results.loc[point.key], reference.loc[point.key]
+        for q in ("phi0", "h", "lambda_below_h"):
+            error = math.hypot(row[f"{q}_err"], ref_row[f"{q}_err"])
+            assert abs(row[q] - ref_row[q]) <= 3 * error, (q, row[q], ref_row[q], error)
+
+
+@pytest.mark.lammps
+@pytest.mark.slow
+def test_the_points_of_a_pile_that_failed_fail_with_its_message(shared):
+    out, straight, sweep = shared
+    index = {p["hash"]: p for p in json.loads((out / "index.json").read_text())["points"]}
+    bad = [p for p in sweep.points if p.config.protocol.initial_speed == 1000.0]
+    (pile,) = {rundir.read_json(out / "points" / p.key / "summary.json")["settled_in"]
+               for p in bad}  # fmt: skip
+    assert rundir.read_json(out / pile / "summary.json")["status"] == "failed"
+    for point in bad:
+        summary = rundir.read_json(out / "points" / point.key / "summary.json")
+        ref = rundir.read_json(straight / "points" / point.key / "summary.json")
+        assert summary["status"] == "failed" and summary["message"].startswith(f"its pile {pile}")
+        assert summary["lammps_message"] == ref["lammps_message"]
+        assert summary["lammps_message"].startswith("ERROR: Lost atoms")
+        assert index[point.key]["status"] == "failed"
+        assert index[point.key]["message"].startswith("ERROR: Lost atoms")
+    # the other points carried on
+    assert all(index[p.key]["status"] == "done" for p in _flowing(sweep))
