@@ -6,6 +6,7 @@
     python benchmarks/bench.py analysis                             reading and fitting a run
     python benchmarks/bench.py coarse-grain [--run-dir DIR] [--width W]  kernel coarse graining
     python benchmarks/bench.py sweep                                quick sweep, 1 vs 2 workers
+    python benchmarks/bench.py pile [--repeats R]                   3 angles, one pile: shared
 
 The machines are shared and noisy, so every figure is a ratio against a baseline measured
 in the same invocation, the variants interleaved (A B C A B C ...) and the median taken.
@@ -442,6 +443,76 @@ def bench_sweep() -> dict:
     return {"wall_s": out, "speedup": speedup}
 
 
+# ------------------------------------------------------------------ shared settle
+# Three angles of one small pile (the tests' 80-grain heap, settle 1.6e5 steps, a fixed
+# protocol of 3e4 steps after the tilt): issue 20's example.
+PILE_SWEEP = """
+[base.grains]
+count = 80
+[base.geometry]
+length = 10.0
+[base.protocol]
+settle_steps = 160000
+transient_steps = 20000
+average_steps = 10000
+block_steps = 2000
+sample_every = 100
+thermo_every = 2000
+restart_every = 0
+[base.output]
+dump_every = 5000
+[base.steady]
+mode = "fixed"
+[axes]
+protocol.theta = [30.0, 32.0, 34.0]
+"""
+
+
+def bench_pile(repeats: int) -> dict:
+    """The three-angle sweep on one worker with the shared settle and without
+    (--no-share-settle), interleaved; wall time of the whole command and the points' own
+    LAMMPS stage times (summary.json)."""
+    WORK.mkdir(parents=True, exist_ok=True)
+    sweep_file = WORK / "pile.toml"
+    sweep_file.write_text(PILE_SWEEP)
+    variants = {"shared": [], "straight": ["--no-share-settle"]}
+    wall: dict[str, list[float]] = {name: [] for name in variants}
+    settle: dict[str, list[float]] = {name: [] for name in variants}
+    runs_s: dict[str, list[float]] = {name: [] for name in variants}
+    for _ in range(repeats):
+        for name, flags in variants.items():
+            store = WORK / f"pile-{name}"
+            subprocess.run(["rm", "-rf", str(store)], check=True)
+            t0 = time.perf_counter()
+            subprocess.run(
+                [sys.executable, "-m", "lammps_heap", "sweep", str(sweep_file), "--out",
+                 str(store), "--workers", "1", "--quiet", *flags],
+                check=True, capture_output=True,
+            )  # fmt: skip
+            wall[name].append(time.perf_counter() - t0)
+            # the settle LAMMPS ran: once in the pile, or once in every point
+            runs = list((store / "piles").glob("*")) if name == "shared" else []
+            runs = runs or list((store / "points").glob("*"))
+            settle[name].append(sum(
+                json.loads((d / "summary.json").read_text())["timings"]["stages"]["settle"][
+                    "wall_time_s"] for d in runs
+            ))  # fmt: skip
+            # every run process's own wall time (summary.json): the pile's and the points'
+            dirs = [*(store / "piles").glob("*"), *(store / "points").glob("*")]
+            runs_s[name].append(sum(
+                json.loads((d / "summary.json").read_text())["timings"]["wall_time_s"]
+                for d in dirs
+            ))  # fmt: skip
+            print(f"{name}: {wall[name][-1]:.1f} s (runs {runs_s[name][-1]:.1f} s, settling "
+                  f"{settle[name][-1]:.1f} s)", flush=True)  # fmt: skip
+    median = {name: statistics.median(v) for name, v in wall.items()}
+    ratio = median["straight"] / median["shared"]
+    print(f"median: shared {median['shared']:.1f} s, straight {median['straight']:.1f} s: "
+          f"{ratio:.2f}x")  # fmt: skip
+    return {"wall_s": wall, "runs_s": runs_s, "settle_s": settle, "median_s": median,
+            "speedup": ratio}  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="what", required=True)
@@ -455,6 +526,8 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--run-dir", type=Path, default=None)
     c.add_argument("--width", type=float, default=0.5)
     sub.add_parser("sweep")
+    pl = sub.add_parser("pile")
+    pl.add_argument("--repeats", type=int, default=2)
     i = sub.add_parser("instructions")
     i.add_argument("--steps", type=int, default=4000)
     v = sub.add_parser("_variant")  # internal: the target run under callgrind
@@ -473,6 +546,8 @@ def main(argv: list[str] | None = None) -> int:
         save("analysis", bench_analysis())
     elif args.what == "coarse-grain":
         save("coarse-grain", bench_coarse_grain(args.run_dir, args.width))
+    elif args.what == "pile":
+        save("pile", bench_pile(args.repeats))
     else:
         save("sweep", bench_sweep())
     return 0

@@ -19,6 +19,7 @@ import pytest
 
 from lammps_heap import cli, rundir
 from lammps_heap import sweep as sw
+from lammps_heap.deck import config_pile_key
 from lammps_heap.errors import ConfigError
 
 from .conftest import lock_holder
@@ -459,8 +460,7 @@ def _plan(sweep: sw.Sweep, out: Path) -> tuple[list[sw.Job], list[sw.PileJob], d
     return jobs, piles, notes
 
 
-def test_points_share_a_pile_exactly_when_their_decks_agree_before_the_tilt(tmp_path, monkeypatch):
-    from lammps_heap.deck import config_pile_key
+def test_points_share_a_pile_exactly_when_their_decks_agree_before_the_tilt(tmp_path):
 
     data = _tiny(**{"protocol.theta": [30.0, 34.0], "replicas": 2})
     data["points"] = [{}, {"grains.count": 90}, {"output.dump_every": 10000}]
@@ -480,8 +480,11 @@ def test_points_share_a_pile_exactly_when_their_decks_agree_before_the_tilt(tmp_
         other = sw.sweep_from_dict(_tiny(**{setting: [value]})).points[0].config
         assert config_pile_key(other) != config_pile_key(base), setting
     out = tmp_path / "store"
+    sw.prepare_store(sweep, out)  # one point stopped before its first checkpoint (while it
+    (sw.point_dir(out, sweep.points[0]) / "log.lammps").write_text("")  # was seeded, say)
     jobs, piles, _ = _plan(sweep, out)
     assert sorted(len(p.points) for p in piles) == [2, 2, 4, 4]
+    assert jobs[0].resume and sw.stored_status(jobs[0].run_dir) == "interrupted"
     for job in jobs:
         assert job.pile == out / "piles" / keys[job.point.key]
     assert sorted(p.name for p in (out / "piles").iterdir()) == sorted(by_pile)
@@ -495,7 +498,10 @@ def test_points_share_a_pile_exactly_when_their_decks_agree_before_the_tilt(tmp_
     assert not off.share_settle
     with pytest.raises(ConfigError, match="true or false"):
         sw.sweep_from_dict({**_tiny(**{"protocol.theta": [30.0]}), "share_settle": "yes"})
-    # a pile that a live process holds is not run twice: its points are left alone
+
+
+def test_a_pile_that_another_live_process_holds_is_not_run_twice(tmp_path, monkeypatch):
+    # its points are left alone (pending, index.json says who holds their pile)
     two = sw.sweep_from_dict(_tiny(**{"protocol.theta": [30.0, 34.0]}))
     out = tmp_path / "held"
     pile = out / "piles" / config_pile_key(two.points[0].config)
