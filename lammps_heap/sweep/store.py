@@ -283,7 +283,7 @@ def plan_piles(
 
     groups: dict[str, list[Job]] = {}
     for job in jobs:
-        if not job.resume and starts_from_zero(job.run_dir, retry_failed):
+        if starts_from_zero(job.run_dir, retry_failed):  # (also one stopped while seeded)
             groups.setdefault(config_pile_key(job.point.config), []).append(job)
     sharing: dict[str, Path] = {}
     held: set[str] = set()
