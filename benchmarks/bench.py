@@ -444,28 +444,18 @@ def bench_sweep() -> dict:
 
 
 # ------------------------------------------------------------------ shared settle
-# Three angles of one small pile (the tests' 80-grain heap, settle 1.6e5 steps, a fixed
-# protocol of 3e4 steps after the tilt): issue 20's example.
-PILE_SWEEP = """
-[base.grains]
-count = 80
-[base.geometry]
-length = 10.0
-[base.protocol]
-settle_steps = 160000
-transient_steps = 20000
-average_steps = 10000
-block_steps = 2000
-sample_every = 100
-thermo_every = 2000
-restart_every = 0
-[base.output]
-dump_every = 5000
-[base.steady]
-mode = "fixed"
-[axes]
-protocol.theta = [30.0, 32.0, 34.0]
-"""
+# Three angles of one small pile (tests/data/tiny.toml, the tests' 80-grain heap: settle
+# 1.6e5 steps, then a fixed protocol of 3e4 steps): issue 20's example.
+TINY = HERE.parent / "tests" / "data" / "tiny.toml"
+
+
+def pile_sweep() -> str:
+    """tiny.toml as the [base] of a sweep of three angles, with the fixed protocol."""
+    lines = [("[base." + line[1:] if line.startswith("[") else line)
+             for line in TINY.read_text().splitlines()
+             if not line.startswith("#") and not line.startswith("theta")]  # fmt: skip
+    return "\n".join([*lines, "[base.steady]", 'mode = "fixed"', "[axes]",
+                      "protocol.theta = [30.0, 32.0, 34.0]", ""])  # fmt: skip
 
 
 def bench_pile(repeats: int) -> dict:
@@ -474,7 +464,7 @@ def bench_pile(repeats: int) -> dict:
     LAMMPS stage times (summary.json)."""
     WORK.mkdir(parents=True, exist_ok=True)
     sweep_file = WORK / "pile.toml"
-    sweep_file.write_text(PILE_SWEEP)
+    sweep_file.write_text(pile_sweep())
     variants = {"shared": [], "straight": ["--no-share-settle"]}
     wall: dict[str, list[float]] = {name: [] for name in variants}
     settle: dict[str, list[float]] = {name: [] for name in variants}
