@@ -85,14 +85,14 @@ class SteadyVerdict:
 class RunSummary(Mapping[str, Any]):
     """A run's outcome (RUN_DIR/summary.json).
 
-    status: ``done``, ``arrested``, ``not_steady``, ``failed`` or ``interrupted``
-    (``settled``: a shared pile's run, lammps_heap.rundir.pile);
+    status: ``done``, ``arrested``, ``not_steady``, ``failed``, ``interrupted`` or ``settled``;
     message: what happened, in words; lammps_message: LAMMPS's ERROR line of a failed run.
     steps, timings, steady: typed views of their sections (None where the run never got
     there: a run process killed before it wrote them). bed, walls: the glued bed's coverage
     and the mean number of grains on each sidewall, as written. outputs: each output file's
-    path, by role (``profiles``, ``dump``, ``monitor``, ...). settled_in: the shared pile
-    the run started from (``piles/<key>`` of its sweep), None when it settled its own.
+    path, by role (``profiles``, ``dump``, ``monitor``, ...). And settled_in, the shared
+    pile the run started from (``piles/<key>`` of its sweep; the pile's own run ends
+    ``settled``, lammps_heap.rundir.pile), None when it settled its own.
     """
 
     run_dir: Path
