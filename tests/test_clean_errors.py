@@ -383,16 +383,31 @@ def test_bad_input_through_the_real_command_line(bad):
 # From about 0.1 s on the package's own code runs (its imports, the lock, the deck, LAMMPS);
 # before that is the interpreter's start-up, which no code of ours can answer (measured:
 # a KeyboardInterrupt traceback from runpy or site in 2 of 200 starts at 0.08-0.17 s; none
-# in 280 at 0.15-0.8 s: lammps_heap._interrupt).
+# in 280 at 0.15-0.8 s: lammps_heap._interrupt). On a loaded machine the start-up takes
+# longer (a traceback from site at 0.15 s with load 4 on 2 cores), so the delays count from
+# the end of a bare interpreter's start-up measured here and now.
+@pytest.fixture(scope="module")
+def interpreter_startup() -> float:
+    """Seconds a bare `python -c pass` takes here (the fastest of 3)."""
+    times = []
+    for _ in range(3):
+        t0 = time.monotonic()
+        subprocess.run([sys.executable, "-c", "pass"], check=True)
+        times.append(time.monotonic() - t0)
+    return min(times)
+
+
 @pytest.mark.lammps
-@pytest.mark.parametrize("delay", [0.15, 0.3, 0.5, 0.8])
-def test_ctrl_c_in_the_first_fraction_of_a_second_is_a_clean_exit(tmp_path, delay):
+@pytest.mark.parametrize("delay", [0.12, 0.3, 0.5, 0.8])
+def test_ctrl_c_in_the_first_fraction_of_a_second_is_a_clean_exit(
+    tmp_path, delay, interpreter_startup
+):
     out = tmp_path / "r"
     proc = subprocess.Popen(
         [sys.executable, "-m", "lammps_heap", "run", str(TINY), "--out", str(out), "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    time.sleep(delay)
+    time.sleep(interpreter_startup + delay)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     # clean: exit 130 and one line saying so (after the configuration's warnings, if it
