@@ -57,14 +57,15 @@ def keep(store: Path) -> bool:
         if summary.get("status") != "done" or not window:
             continue
         archives = [point / a for a in raw.ARCHIVES.values()]
-        if (point / raw.PROFILES).exists():
+        packed = all(a.exists() for a in archives)
+        if (point / raw.PROFILES).exists() and not packed:
             analysis = rundir.read_json(point / "analysis.json") or {}
             if analysis.get("schema") != 2 or analysis.get("phi_column") != "phi_projected":
                 analyze_run_dir(point, solid_fraction=SOLID_FRACTION).save(point)
             sizes = raw.pack(point, (int(window[0]), int(window[1])))
             packed = ", ".join(f"{k} {v / 1e6:.2f} MB" for k, v in sizes.items())
             print(f"{point}: packed {packed}")
-        elif not all(a.exists() for a in archives):
+        elif not packed:
             print(f"{point}: no raw data on this machine and none archived", file=sys.stderr)
             continue
         good = check(point)
