@@ -440,12 +440,16 @@ def test_averaging_stops_once_phi0_h_and_lambda_reach_the_target_precision(tmp_p
     settings = ["steady.mode=fixed", "protocol.average_steps=60000",
                 "steady.min_average_steps=20000"]  # fmt: skip
     strict = load_config(RESUME, [*settings, "steady.target_rel_error=0.05"])
-    summary = lh.run_point(strict, tmp_path / "strict", verbose=False, figures=False)
+    # on two ranks: rank 0 decides and hands every rank the step of its next look
+    summary = lh.run_point(strict, tmp_path / "strict", verbose=False, figures=False, ranks=2)
     assert summary["steps"]["averaging_window"] == [200_000, 260_000]
     assert not summary["steps"]["stopped_at_target_precision"]
     log = (tmp_path / "strict" / "run.log").read_text()
     assert "precision at step 220000" in log and ", lambda_below_h " in log
     assert "target 0.05 not yet" in log and "target 0.05 reached" not in log
+    # the next look is where the worst error would reach the target as 1/sqrt(window):
+    # h at about 19 %, (0.19/0.05)^2 = 14 windows away, past the end: one look only
+    assert log.count("precision at step") == 1
 
     seen = []
 

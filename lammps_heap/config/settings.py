@@ -433,9 +433,10 @@ class SteadySettings:
         "Runs").
     target_rel_error: stop averaging once the relative standard errors of phi0, h and
         lambda (target_reading) are all at or below this (0: off, always
-        protocol.average_steps, which is then the longest window); checked from
-        min_average_steps on, each time the window has grown by a tenth; run.log has a
-        line per check, summary.json ``steps.stopped_at_target_precision``. The default,
+        protocol.average_steps, which is then the longest window); checked once the
+        window is min_average_steps long, then where the worst error would reach the
+        target if it fell as 1/sqrt(window); run.log has a line per check, summary.json
+        ``steps.stopped_at_target_precision``. The default,
         5 %, is where one pile's errors reach the seed-to-seed scatter of h the replicas
         measured (docs, "Analysis").
     target_reading: the lambda reading the target watches (lambda_below_h, the paper's;

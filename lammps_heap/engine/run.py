@@ -118,7 +118,7 @@ class HeapRun:
         self.progress = Progress()
         self.timings: dict[str, dict[str, float]] = {}
         self._last_check: int | None = None  # step of the last steady-state check
-        self._last_precision_check: int | None = None  # step of the last precision check
+        self._next_precision_check: int | None = None  # step of the next precision check
 
     # ----------------------------------------------------------------- LAMMPS plumbing
     def _open_lammps(self, append_log: bool) -> None:
@@ -154,6 +154,16 @@ class HeapRun:
         """A vote: True on every rank when ``flag`` is True on any rank."""
         self._command(self.templates.vote(1 if flag else 0))
         return self._lmp.scalar("lammps_heap_vote") > 0.5
+
+    def _any_rank_reached(self, flag: bool) -> bool:
+        """The precision vote: True on every rank when ``flag`` is True on any rank."""
+        self._command(self.templates.vote_reached(1 if flag else 0))
+        return self._lmp.scalar("lammps_heap_reached_vote") > 0.5
+
+    def _max_factor(self, value: float) -> float:
+        """The largest of every rank's ``value`` (>= 0), on every rank."""
+        self._command(self.templates.vote_factor(float(f"{value:.9g}")))
+        return self._lmp.scalar("lammps_heap_factor_vote")
 
     def _all_ranks_stop(self) -> bool:
         """The stop vote: True on every rank when any rank was asked to stop."""
@@ -408,32 +418,43 @@ class HeapRun:
 
     def _precise_enough(self, step: int) -> bool:
         """In the measure stage, with steady.target_rel_error on: have phi0, h and lambda
-        reached it? Decided on rank 0 (which writes the files), voted to every rank;
-        looked at from min_average_steps on, each time the window has grown by a tenth."""
+        reached it? Decided on rank 0 (which writes the files), voted to every rank.
+        First looked at once the window is min_average_steps long; then where the worst
+        relative error e would reach the target t if it fell as 1/sqrt(window): at
+        (e/t)^2 times the window (at least 1.2 times; 1.5 times after a failed fit). A
+        look is an analysis (15-30 s on the paper's pile), so a target out of reach costs
+        one or two looks, not one per tenth of the window."""
         st = self.config.steady
         start = self.progress.window_start or 0
         length = step - start
         if not st.target_rel_error or length < st.min_average_steps:
             return False
-        last = self._last_precision_check
-        if last is not None and step - last < 0.1 * length:
+        if self._next_precision_check is not None and step < self._next_precision_check:
             return False
-        self._last_precision_check = step
-        reached = False
+        reached, worst = False, math.inf
         if self.rank == 0:
             from lammps_heap import analysis
 
             errors = analysis.precision(self.run_dir, self.config, (start, step))
-            reached = all(e <= st.target_rel_error for e in errors.values())
+            worst = max(errors.values())
+            reached = worst <= st.target_rel_error
             shown = ", ".join(f"{k} {v:.3g}" for k, v in errors.items())
             verdict = "reached" if reached else "not yet"
             self._log(
                 f"precision at step {step} (window {length} steps): relative errors {shown}; "
                 f"target {st.target_rel_error:g} {verdict}"
             )
-        if self._any_rank(reached):
+        if self._any_rank_reached(reached):
             self.progress.window_end = step
             return True
+        # rank 0's factor, handed to every rank (the vote's max), so that all look again
+        # at the same step
+        factor = 0.0
+        if self.rank == 0:
+            factor = (worst / st.target_rel_error) ** 2 if math.isfinite(worst) else 1.5
+        factor = self._max_factor(min(factor, 1e6))
+        block = self.config.protocol.block_steps
+        self._next_precision_check = start + block * math.ceil(max(factor, 1.2) * length / block)
         return False
 
     def _flow_decided(self, step: int, target: int) -> bool:
