@@ -59,10 +59,10 @@ def test_complete_run_leaves_every_file(straight):
         "final_restart",
     ):
         assert (straight / summary["outputs"][key]).stat().st_size > 0, key
-    # restart_every = 20000: the engine's checkpoints, not the deck's restart files (each
-    # restart is written once; a hand run writes restart.a/b.lmp, test_deck_lammps.py)
+    # restart_every = 20000: the engine's checkpoints, and the deck's own restart files as
+    # a hand run writes them (its restart command sets the trajectory: HAND_RUN_ONLY)
     assert len(list(straight.glob("checkpoint.*.restart"))) == rundir.CHECKPOINTS_KEPT
-    assert not [n for n in rundir.HAND_RESTARTS if (straight / n).exists()]
+    assert all((straight / n).exists() for n in rundir.HAND_RESTARTS)
     assert summary["steps"]["averaging_window"] == [200_000, 300_000]
     assert summary["steps"]["final"] == 300_000
     assert summary["timings"]["steps_per_s"] > 0

@@ -49,11 +49,16 @@ REPLAY_COMMANDS = frozenset(
         "thermo", "timestep", "dump", "dump_modify", "undump", "fix_modify", "compute_modify",
     }
 )  # fmt: skip
-# Commands of the deck for a hand run (lmp -in) that the engine does its own way and skips:
-# the deck's periodic restart files (restart.a.lmp, restart.b.lmp) are a hand run's only
-# restarts; the engine checkpoints at the same steps (checkpoint.STEP.restart, with the
-# records a resume checks), so that each restart is written once.
-HAND_RUN_ONLY = frozenset({"restart"})
+# Commands of the deck the engine skips: none. The deck's ``restart`` command was skipped
+# for a while (so that each restart was written once, the engine checkpointing at the same
+# steps), and that changed every trajectory from the first restart step on: LAMMPS
+# reneighbours (and re-sorts its atoms) on a step that writes a restart file, so a run
+# without the command sums its forces in another order from then on (measured: the
+# 34-degree reference point, identical to its recorded run up to step 500000 with the
+# command, apart from step 510000 without it). With it, the engine's runs are again the
+# committed trajectories (same configuration and seed, same numbers); restart.a/b.lmp are
+# written beside the checkpoints (about 1 MB on the paper's pile).
+HAND_RUN_ONLY: frozenset[str] = frozenset()
 BED_TYPE = 2  # the atom type of the glued bed (templates/heap.lmp.j2, stage glue)
 
 

@@ -51,9 +51,9 @@ SNAPSHOTS = "grains.dump"  # dump custom: per-grain snapshots every dump_every s
 CONTACTS = "contacts.dump"  # dump local: every contact at the same steps (output.contacts)
 FINAL_DUMP = "final.dump"
 FINAL_RESTART = "final.restart"
-# The deck's own restart files (its ``restart`` command): written by a hand run only; the
-# engine checkpoints instead (lammps_heap.engine.run.HAND_RUN_ONLY). A fresh run still
-# removes those an older version left.
+# The deck's own restart files (its ``restart`` command), written by the engine's runs as
+# by a hand run (the command sets the trajectory: lammps_heap.engine.run.HAND_RUN_ONLY); a
+# resume uses the engine's checkpoints. A fresh run removes those an older run left.
 HAND_RESTARTS = ("restart.a.lmp", "restart.b.lmp")
 # The engine's checkpoints (templates/engine.lmp.j2 names them too) and their records.
 CHECKPOINT_PREFIX = "checkpoint."
