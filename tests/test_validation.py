@@ -175,7 +175,12 @@ def test_regression_claim_7_mu_g_0_5_gives_a_longer_creep_than_mu_g_0_3_at_62_de
 # on few seeds is not trusted below what it allows). Two independent runs of one
 # configuration differ by sqrt(2) replica SDs: the tolerance is 3 ratio sqrt(e_new^2 +
 # e_committed^2). The window systematic is left out: the replicas' spread holds the window
-# placement of each seed.
+# placement of each seed. They average over the committed window's length (1.5e6 steps,
+# not the regression reruns' 5e5): over its first 5e5 steps lambda_below_h moves by up to
+# 0.4 d from its value over the whole (REPORT.md, "Time to result"), which the replicas,
+# all averaged over 1.5e6, do not hold. Run 2026-12-17 with 5e5 steps, claim 7's check
+# failed: lambda_below_h 4.78 +- 0.15 d at h = 5.60 d, 0.11 d above the mu_g 0.3 point at
+# 60 degrees where it asked for 0.43. About 30-45 minutes of one core each:
 #     python3 dev.py test -m validate -k new_seed
 NEW_SEED = 20270  # replicas use 20261-20263, the study 20260
 POOLED = Path(__file__).parents[1] / "validation" / "results" / "study" / "replicas_pooled.csv"
@@ -208,7 +213,8 @@ def _agree_replica(name: str, rerun: dict, committed: dict) -> None:
 def _new_seed(store: str, theta: float, tmp_path: Path) -> tuple[dict, dict]:
     point = _committed(store, theta)
     committed = json.loads((point / "analysis.json").read_text())
-    config = load_config(point / "config.toml", {**REDUCED, "protocol.seed": NEW_SEED})
+    independent = {"steady.settled_energy": 0.0, "protocol.seed": NEW_SEED}
+    config = load_config(point / "config.toml", independent)
     assert config.protocol.seed != committed_seed(point)
     summary = lh.run_point(config, tmp_path / "run", verbose=False, figures=False)
     assert summary["status"] == "done"
