@@ -60,7 +60,7 @@ def test_complete_run_leaves_every_file(straight):
     ):
         assert (straight / summary["outputs"][key]).stat().st_size > 0, key
     # restart_every = 20000: the engine's checkpoints, and the deck's own restart files as
-    # a hand run writes them (its restart command sets the trajectory: HAND_RUN_ONLY)
+    # a hand run writes them (its restart command sets the trajectory: engine/run.py)
     assert len(list(straight.glob("checkpoint.*.restart"))) == rundir.CHECKPOINTS_KEPT
     assert all((straight / n).exists() for n in rundir.HAND_RESTARTS)
     assert summary["steps"]["averaging_window"] == [200_000, 300_000]

@@ -14,7 +14,6 @@ opened by lammps_heap.session, from the deck lammps_heap.deck renders. The way i
 from __future__ import annotations
 
 from lammps_heap.engine.run import (
-    HAND_RUN_ONLY,
     REPLAY_COMMANDS,
     HeapRun,
     StopRequest,
@@ -22,7 +21,6 @@ from lammps_heap.engine.run import (
 )
 
 __all__ = [
-    "HAND_RUN_ONLY",
     "REPLAY_COMMANDS",
     "HeapRun",
     "StopRequest",

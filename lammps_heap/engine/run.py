@@ -49,16 +49,13 @@ REPLAY_COMMANDS = frozenset(
         "thermo", "timestep", "dump", "dump_modify", "undump", "fix_modify", "compute_modify",
     }
 )  # fmt: skip
-# Commands of the deck the engine skips: none. The deck's ``restart`` command was skipped
-# for a while (so that each restart was written once, the engine checkpointing at the same
-# steps), and that changed every trajectory from the first restart step on: LAMMPS
-# reneighbours (and re-sorts its atoms) on a step that writes a restart file, so a run
-# without the command sums its forces in another order from then on (measured: the
-# 34-degree reference point, identical to its recorded run up to step 500000 with the
-# command, apart from step 510000 without it). With it, the engine's runs are again the
-# committed trajectories (same configuration and seed, same numbers); restart.a/b.lmp are
-# written beside the checkpoints (about 1 MB on the paper's pile).
-HAND_RUN_ONLY: frozenset[str] = frozenset()
+# The engine runs every command of the deck, its ``restart`` too. Skipping that one (so
+# that each restart was written once, the engine checkpointing at the same steps) changed
+# every trajectory from the first restart step on: LAMMPS reneighbours (and re-sorts its
+# atoms) on a step that writes a restart file, so a run without the command sums its
+# forces in another order from then on (measured: the 34-degree reference point, identical
+# to its recorded run up to step 550000 with the command, apart from step 510000 without
+# it). restart.a/b.lmp are written beside the checkpoints (about 1 MB on the paper's pile).
 BED_TYPE = 2  # the atom type of the glued bed (templates/heap.lmp.j2, stage glue)
 
 
@@ -352,8 +349,6 @@ class HeapRun:
         ``"interrupted"`` when stopped, else None."""
         t0, step0 = time.monotonic(), self.progress.step
         for command in deck_commands(text):
-            if _first_word(command) in HAND_RUN_ONLY:
-                continue
             length = _run_length(command)
             if length is None:
                 if not replayed:

@@ -52,7 +52,7 @@ CONTACTS = "contacts.dump"  # dump local: every contact at the same steps (outpu
 FINAL_DUMP = "final.dump"
 FINAL_RESTART = "final.restart"
 # The deck's own restart files (its ``restart`` command), written by the engine's runs as
-# by a hand run (the command sets the trajectory: lammps_heap.engine.run.HAND_RUN_ONLY); a
+# by a hand run (the command sets the trajectory: lammps_heap/engine/run.py); a
 # resume uses the engine's checkpoints. A fresh run removes those an older run left.
 HAND_RESTARTS = ("restart.a.lmp", "restart.b.lmp")
 # The engine's checkpoints (templates/engine.lmp.j2 names them too) and their records.
