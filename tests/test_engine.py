@@ -7,6 +7,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -203,6 +204,7 @@ def test_interrupt_then_resume_gives_a_straight_runs_statistics(straight, tmp_pa
     stopped_at = rundir.read_json(out / "state.json")["step"]
     assert stopped_at < 300_000
 
+    resumed = time.time()
     result = _run_cli("--resume", str(out))
     assert result.returncode == 0, result.stderr
     summary = json.loads((out / "summary.json").read_text())
@@ -222,6 +224,11 @@ def test_interrupt_then_resume_gives_a_straight_runs_statistics(straight, tmp_pa
     assert before == [b for s, b in ref_blocks if s <= stopped_at]
     monitor = (out / "monitor.csv").read_text().splitlines()
     assert len(monitor) == len((straight / "monitor.csv").read_text().splitlines())
+    # The deck's restart command is replayed: LAMMPS writes (and reneighbours at) its
+    # restart steps after the resume as in the straight run (restart_every 2e4: at least
+    # three of them between the checkpoint and step 3e5).
+    for name in ("restart.a.lmp", "restart.b.lmp"):
+        assert (out / name).stat().st_mtime > resumed, name
 
 
 def test_lammps_failure_is_reported_with_lammps_message(tmp_path):

@@ -47,15 +47,17 @@ REPLAY_COMMANDS = frozenset(
         "pair_style", "pair_coeff", "neighbor", "neigh_modify", "comm_modify", "fix",
         "unfix", "compute", "uncompute", "variable", "thermo_style", "thermo_modify",
         "thermo", "timestep", "dump", "dump_modify", "undump", "fix_modify", "compute_modify",
+        "restart",
     }
 )  # fmt: skip
-# The engine runs every command of the deck, its ``restart`` too. Skipping that one (so
-# that each restart was written once, the engine checkpointing at the same steps) changed
-# every trajectory from the first restart step on: LAMMPS reneighbours (and re-sorts its
-# atoms) on a step that writes a restart file, so a run without the command sums its
-# forces in another order from then on (measured: the 34-degree reference point, identical
-# to its recorded run up to step 550000 with the command, apart from step 510000 without
-# it). restart.a/b.lmp are written beside the checkpoints (about 1 MB on the paper's pile).
+# The engine runs every command of the deck, its ``restart`` too, and replays it after a
+# resume. Skipping it (so that each restart was written once, the engine checkpointing at
+# the same steps) changed every trajectory from the first restart step on: LAMMPS
+# reneighbours (and re-sorts its atoms) on a step that writes a restart file, so a run
+# without the command sums its forces in another order from then on (measured: the
+# 34-degree reference point, identical to its recorded run up to step 550000 with the
+# command, apart from step 510000 without it). restart.a/b.lmp are written beside the
+# checkpoints (about 1 MB on the paper's pile).
 BED_TYPE = 2  # the atom type of the glued bed (templates/heap.lmp.j2, stage glue)
 
 
