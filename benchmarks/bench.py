@@ -7,6 +7,7 @@
     python benchmarks/bench.py coarse-grain [--run-dir DIR] [--width W]  kernel coarse graining
     python benchmarks/bench.py sweep                                quick sweep, 1 vs 2 workers
     python benchmarks/bench.py pile [--repeats R]                   3 angles, one pile: shared
+    python benchmarks/bench.py parallel [--steps N] [--repeats R]   a lone point: ranks or threads
 
 The machines are shared and noisy, so every figure is a ratio against a baseline measured
 in the same invocation, the variants interleaved (A B C A B C ...) and the median taken.
@@ -503,6 +504,110 @@ def bench_pile(repeats: int) -> dict:
             "speedup": ratio}  # fmt: skip
 
 
+# ------------------------------------------------------------------ a lone point's cores
+# The paper's pile (2670 grains, 100 d, mu_w 1 at 64 deg: the replicas' configuration),
+# flowing: settled 6e5 steps and tilted for 1e5, the state every variant starts from.
+PAPER_SETTINGS = [
+    "grains.pile_height=100", "material.mu_w=1.0", "protocol.theta=64",
+    "protocol.settle_steps=600000", "protocol.transient_steps=100000",
+    "protocol.average_steps=10000", "protocol.restart_every=0", "steady.mode=fixed",
+    "steady.settled_energy=0", "steady.target_rel_error=0", "output.dump_every=0",
+]  # fmt: skip
+# (MPI ranks, OpenMP threads per rank); threads through LAMMPS's own command-line switches
+# (-sf omp -pk omp N: gran/hooke/history/omp, nve/sphere/omp, gravity/omp; wall/gran and
+# pair granular have no omp style), so the deck is the same in every variant.
+PARALLEL_VARIANTS = {"1 rank": (1, 1), "2 MPI ranks": (2, 1), "2 OpenMP threads": (1, 2)}
+
+
+def paper_state() -> Path:
+    """The final restart of the flowing paper pile (made if missing, ~5-8 minutes)."""
+    from lammps_heap.config import load_config
+
+    run_dir = WORK / "state-paper"
+    restart = run_dir / "final.restart"
+    if restart.exists():
+        return restart
+    print(f"making the flowing paper pile in {run_dir} (5-8 minutes)", flush=True)
+    config = load_config(None, PAPER_SETTINGS)
+    summary = lammps_heap.run_point(config, run_dir, force=True, verbose=False, figures=False)
+    if summary["status"] != "done":
+        raise SystemExit(f"state run ended {summary['status']}: {summary['message']}")
+    return restart
+
+
+def run_timed(restart: str, steps: int, threads: int) -> None:
+    """One variant, on however many ranks mpiexec gave it: the state's restart, the
+    deck's definitions, 1000 warm-up steps and ``steps`` timed; rank 0 prints a JSON line."""
+    from lammps import lammps
+
+    from lammps_heap.config import load_config
+
+    setup = [f"read_restart {restart}", *restart_commands(load_config(None, PAPER_SETTINGS))]
+    omp = ["-sf", "omp", "-pk", "omp", str(threads)] if threads > 1 else []
+    WORK.mkdir(exist_ok=True)
+    os.chdir(WORK)
+    log = WORK / f"parallel-{threads}-threads.log"
+    lmp = lammps(cmdargs=["-log", str(log), "-screen", "none", "-nocite", *omp])
+    for command in setup:
+        lmp.command(command)
+    lmp.command("run 1000")
+    t0 = time.perf_counter()
+    lmp.command(f"run {steps}")
+    wall = time.perf_counter() - t0
+    rank = lmp.extract_setting("world_rank")
+    ranks = lmp.extract_setting("world_size")
+    natoms = int(lmp.get_natoms())
+    lmp.close()
+    if rank == 0:
+        text = log.read_text()
+        # LAMMPS's own account of what ran: "2 by 1 by 1 MPI processor grid", the /omp styles
+        grid = re.findall(r"(\d+ by \d+ by \d+) MPI processor grid", text)
+        omp_styles = sorted(set(re.findall(r"\b([\w/]+/omp)\b", text)))
+        print(
+            json.dumps(
+                {
+                    "steps_per_s": steps / wall,
+                    "atoms": natoms,
+                    "ranks": ranks,
+                    "grid": grid[-1] if grid else None,
+                    "omp_styles": omp_styles,
+                }
+            )
+        )
+
+
+def bench_parallel(steps: int, repeats: int) -> dict:
+    """A lone point on two cores: 2 MPI ranks against 2 OpenMP threads against 1 rank,
+    interleaved, from the same flowing state of the paper's pile; steps/s per variant and
+    each one's ratio to 1 rank."""
+    from lammps_heap._mpi import mpiexec_command
+
+    restart = paper_state()
+    runs: dict[str, list[float]] = {name: [] for name in PARALLEL_VARIANTS}
+    layout: dict[str, dict] = {}
+    for r in range(repeats):
+        for name, (ranks, threads) in PARALLEL_VARIANTS.items():
+            argv = [str(Path(__file__)), "_timed", str(restart), str(steps), str(threads)]
+            command, env = mpiexec_command(ranks, [])
+            command = [*command[: command.index("-m")], *argv]  # this script, not the package
+            env["OMP_NUM_THREADS"] = str(threads)
+            out = subprocess.run(command, env=env, check=True, capture_output=True, text=True)
+            result = json.loads(out.stdout.strip().splitlines()[-1])
+            runs[name].append(result["steps_per_s"])
+            layout[name] = {k: result[k] for k in ("ranks", "grid", "omp_styles")}
+            print(f"[{r + 1}/{repeats}] {name:18s} {result['steps_per_s']:7.0f} steps/s "
+                  f"({result['atoms']} grains; grid {result['grid']}; "
+                  f"{', '.join(result['omp_styles']) or 'no omp styles'})", flush=True)  # fmt: skip
+    median = {name: statistics.median(v) for name, v in runs.items()}
+    base = median["1 rank"]
+    print(f"\nmedian of {repeats}, {steps} steps each, against 1 rank:")
+    for name, sps in median.items():
+        print(f"  {name:18s} {sps:7.0f} steps/s  {sps / base:5.2f}x")
+    return {"steps": steps, "repeats": repeats, "steps_per_s": runs, "layout": layout,
+            "median": median,
+            "ratio_to_1_rank": {name: sps / base for name, sps in median.items()}}  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="what", required=True)
@@ -520,12 +625,23 @@ def main(argv: list[str] | None = None) -> int:
     pl.add_argument("--repeats", type=int, default=2)
     i = sub.add_parser("instructions")
     i.add_argument("--steps", type=int, default=4000)
+    par = sub.add_parser("parallel")
+    par.add_argument("--steps", type=int, default=20000)
+    par.add_argument("--repeats", type=int, default=3)
+    t = sub.add_parser("_timed")  # internal: one variant of parallel, on its ranks
+    t.add_argument("restart")
+    t.add_argument("steps", type=int)
+    t.add_argument("threads", type=int)
     v = sub.add_parser("_variant")  # internal: the target run under callgrind
     v.add_argument("name")
     v.add_argument("steps", type=int)
     args = parser.parse_args(argv)
     if args.what == "_variant":
         run_variant(args.name, args.steps)
+    elif args.what == "_timed":
+        run_timed(args.restart, args.steps, args.threads)
+    elif args.what == "parallel":
+        save("parallel", bench_parallel(args.steps, args.repeats))
     elif args.what == "instructions":
         save("instructions", bench_instructions(args.steps))
     elif args.what == "kernels":

@@ -53,7 +53,11 @@ def windows(run_dir: Path, width: int, solid_fraction: str = "projected") -> pd.
     tilt (sqrt(d/g), at the window's middle) and every quantity with its error."""
     config = load_config(run_dir / rundir.CONFIG)
     summary = rundir.read_json(run_dir / rundir.SUMMARY) or {}
-    tilt = int((summary.get("steps") or {})["tilt"])
+    state = rundir.read_json(run_dir / rundir.STATE) or {}  # a live run: its checkpoint's
+    tilt = (summary.get("steps") or {}).get("tilt") or state.get("tilt_step")
+    if tilt is None:
+        raise SystemExit(f"{run_dir}: not tilted yet (no tilt step in summary.json or state.json)")
+    tilt = int(tilt)
     dt = config.protocol.timestep
     monitor = pd.read_csv(run_dir / rundir.MONITOR)
     cell = cell_of(config)
