@@ -8,6 +8,7 @@
     python benchmarks/bench.py sweep                                quick sweep, 1 vs 2 workers
     python benchmarks/bench.py pile [--repeats R]                   3 angles, one pile: shared
     python benchmarks/bench.py parallel [--steps N] [--repeats R]   a lone point: ranks or threads
+    python benchmarks/bench.py dask-idle [--repeats R]              a sweep's own CPU beside a point
 
 The machines are shared and noisy, so every figure is a ratio against a baseline measured
 in the same invocation, the variants interleaved (A B C A B C ...) and the median taken.
@@ -608,6 +609,78 @@ def bench_parallel(steps: int, repeats: int) -> dict:
             "ratio_to_1_rank": {name: sps / base for name, sps in median.items()}}  # fmt: skip
 
 
+# ------------------------------------------------------------------ the sweep's own CPU
+def _sleeper(seconds: float) -> int:
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (/proc/PID/stat)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _idle_cpu(config: dict, dashboard: str | None, seconds: float) -> tuple[float, float]:
+    """% of a core used by this process (client and scheduler) and by the one worker of a
+    LocalCluster like the sweep's while its task sleeps, the client polling as the sweep
+    does (a future every POLL_S, the scheduler's processing every STATUS_POLL_S)."""
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    from lammps_heap.sweep.execution import POLL_S, STATUS_POLL_S
+
+    with dask.config.set(config):
+        cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                               dashboard_address=dashboard, silence_logs=40)  # fmt: skip
+    client = Client(cluster)
+    try:
+        future = client.submit(_sleeper, seconds + 10, pure=False)
+        time.sleep(5)  # the task started
+        worker = next(iter(client.run(os.getpid).values()))
+        me0, w0, t0 = _cpu_s(os.getpid()), _cpu_s(worker), time.monotonic()
+        last = t0
+        while time.monotonic() - t0 < seconds:
+            time.sleep(POLL_S)
+            future.done()
+            if time.monotonic() - last > STATUS_POLL_S:
+                last = time.monotonic()
+                client.processing()
+        wall = time.monotonic() - t0
+        return (100 * (_cpu_s(os.getpid()) - me0) / wall, 100 * (_cpu_s(worker) - w0) / wall)
+    finally:
+        client.close()
+        cluster.close()
+
+
+def bench_dask_idle(repeats: int, seconds: float = 30.0) -> dict:
+    """The CPU a sweep's own processes take from a running point: Dask's defaults (and
+    the dashboard the sweep used to start) against the sweep's QUIET_DASK, interleaved."""
+    from lammps_heap.sweep.execution import QUIET_DASK
+
+    variants = {
+        "dask defaults, dashboard": ({"distributed.scheduler.worker-saturation": 1.0},
+                                     "127.0.0.1:0"),
+        "QUIET_DASK, no dashboard": (QUIET_DASK, None),
+    }  # fmt: skip
+    runs: dict[str, list[list[float]]] = {name: [] for name in variants}
+    for r in range(repeats):
+        for name, (config, dashboard) in variants.items():
+            parent, worker = _idle_cpu(config, dashboard, seconds)
+            runs[name].append([parent, worker])
+            print(f"[{r + 1}/{repeats}] {name:26s} client+scheduler {parent:4.1f} %, worker "
+                  f"{worker:4.1f} % of a core", flush=True)  # fmt: skip
+    total = {name: statistics.median(p + w for p, w in v) for name, v in runs.items()}
+    for name, pct in total.items():
+        print(f"  {name:26s} {pct:4.1f} % of a core (median of {repeats})")
+    return {
+        "seconds": seconds,
+        "repeats": repeats,
+        "percent_of_a_core": runs,
+        "median_total_percent": total,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="what", required=True)
@@ -625,6 +698,8 @@ def main(argv: list[str] | None = None) -> int:
     pl.add_argument("--repeats", type=int, default=2)
     i = sub.add_parser("instructions")
     i.add_argument("--steps", type=int, default=4000)
+    di = sub.add_parser("dask-idle")
+    di.add_argument("--repeats", type=int, default=3)
     par = sub.add_parser("parallel")
     par.add_argument("--steps", type=int, default=20000)
     par.add_argument("--repeats", type=int, default=3)
@@ -640,6 +715,8 @@ def main(argv: list[str] | None = None) -> int:
         run_variant(args.name, args.steps)
     elif args.what == "_timed":
         run_timed(args.restart, args.steps, args.threads)
+    elif args.what == "dask-idle":
+        save("dask-idle", bench_dask_idle(args.repeats))
     elif args.what == "parallel":
         save("parallel", bench_parallel(args.steps, args.repeats))
     elif args.what == "instructions":

@@ -57,6 +57,17 @@ STOP_GRACE_S = 300.0  # after Ctrl-C: how long running points get to checkpoint 
 # on its SIGTERM) waits this long for it, then leaves the point alone.
 LOCK_WAIT_S = 300.0
 POLL_S = 0.5
+STATUS_POLL_S = 5.0  # how often the index learns which points run and which queue
+# The LocalCluster's settings. A saturation of 1 keeps queued points on the scheduler, not
+# behind a long point. The rest quiet Dask's own clocks while a point runs for half an
+# hour: with its defaults (an event-loop tick every 20 ms in every server, a statistical
+# profiler every 10 ms in the worker, the dashboard) the sweep's own processes took 10 % of
+# a core from the points' LAMMPS, 2.8 % with these (benchmarks/bench.py dask-idle).
+QUIET_DASK = {
+    "distributed.scheduler.worker-saturation": 1.0,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.profile.enabled": False,
+}
 # Signals with which a run process is killed from outside (not a crash of its own).
 KILLS = (signal.SIGKILL, signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
 
@@ -381,13 +392,12 @@ def _start_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
             ) from None
     main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-    # Workers spawned now inherit SIG_IGN: a Ctrl-C does not kill them mid-task. A
-    # saturation of 1 keeps queued points on the scheduler, not behind a long point.
+    # Workers spawned now inherit SIG_IGN: a Ctrl-C does not kill them mid-task.
     try:
-        with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+        with dask.config.set(QUIET_DASK):
             cluster = LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True,
-                dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
+                dashboard_address=None, silence_logs=logging.ERROR,
             )  # fmt: skip
     finally:
         if previous is not None:
@@ -491,7 +501,7 @@ def execute_jobs(
                 failed = sum(status[j.point.key] == "failed" for j in jobs)
                 progress.update(len(running_keys), failed, job, result)
                 changed = True
-            if time.monotonic() - last_poll > 2 * POLL_S:
+            if time.monotonic() - last_poll > STATUS_POLL_S:
                 last_poll = time.monotonic()
                 running_keys = _running(client, futures, pending)
                 for future in pending:
