@@ -67,6 +67,11 @@ def test_complete_run_leaves_every_file(straight):
     assert summary["steps"]["averaging_window"] == [200_000, 300_000]
     assert summary["steps"]["final"] == 300_000
     assert summary["timings"]["steps_per_s"] > 0
+    # the CPU time of the run process: about its wall time on one core (LAMMPS's own)
+    cpu, wall = summary["timings"]["cpu_time_s"], summary["timings"]["wall_time_s"]
+    assert 0.3 * wall < cpu < 1.5 * wall
+    stages_cpu = sum(t["cpu_time_s"] for t in summary["timings"]["stages"].values())
+    assert 0 < stages_cpu <= cpu
     assert summary["bed"]["grains"] + summary["bed"]["mobile"] == 80
     assert summary["walls"]["mean_grains_on_wall_lo"] > 0
     assert summary["walls"]["mean_grains_on_wall_hi"] > 0

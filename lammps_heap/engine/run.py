@@ -195,7 +195,7 @@ class HeapRun:
     # ----------------------------------------------------------------- the protocol
     def execute(self, resume: bool = False) -> RunSummary:
         """Run (or resume) the point; returns the summary written to summary.json."""
-        started = time.monotonic()
+        started, cpu_started = time.monotonic(), time.process_time()
         status, message, lammps_message = "running", "", ""
         try:
             deck = (self.run_dir / rundir.DECK).read_text()
@@ -226,7 +226,8 @@ class HeapRun:
                 self._close_lammps()
             document = rundir.summary_document(
                 status=status, message=message, lammps_message=lammps_message,
-                wall_time_s=time.monotonic() - started, protocol=self.config.protocol,
+                wall_time_s=time.monotonic() - started,
+                cpu_time_s=time.process_time() - cpu_started, protocol=self.config.protocol,
                 progress=self.progress, timings=self.timings, monitor=self.monitor,
                 origin=rundir.pile_origin(self.run_dir),
             )  # fmt: skip
@@ -349,7 +350,7 @@ class HeapRun:
     def _run_stage(self, name: str, text: str, replayed: bool) -> str | None:
         """Execute one stage; a ``run N`` line becomes a chunked run. Returns
         ``"interrupted"`` when stopped, else None."""
-        t0, step0 = time.monotonic(), self.progress.step
+        t0, cpu0, step0 = time.monotonic(), time.process_time(), self.progress.step
         for command in deck_commands(text):
             length = _run_length(command)
             if length is None:
@@ -362,6 +363,7 @@ class HeapRun:
         steps = self.progress.step - step0
         self.timings[name] = {
             "wall_time_s": elapsed,
+            "cpu_time_s": time.process_time() - cpu0,  # every thread of this process
             "steps": steps,
             "steps_per_s": steps / elapsed if elapsed > 0 and steps else 0.0,
         }

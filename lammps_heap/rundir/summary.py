@@ -53,20 +53,24 @@ class Steps:
 
 @dataclass(frozen=True)
 class StageTiming:
-    """One stage's wall time (s), steps and steps per second."""
+    """One stage's wall time (s), steps and steps per second, and the CPU time (s) of the
+    run process over it (every thread; rank 0's only on MPI ranks; nan in older runs)."""
 
     wall_time_s: float
     steps: int
     steps_per_s: float
+    cpu_time_s: float = math.nan
 
 
 @dataclass(frozen=True)
 class Timings:
-    """Wall time of the run (s), its mean steps per second, and each stage's timing."""
+    """Wall time of the run (s), its mean steps per second, each stage's timing, and the
+    CPU time (s) of the run process (as :class:`StageTiming`'s)."""
 
     wall_time_s: float
     steps_per_s: float
     stages: dict[str, StageTiming] = field(default_factory=dict)
+    cpu_time_s: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -194,11 +198,17 @@ def _timings(doc: Any) -> Timings | None:
             float(t.get("wall_time_s", 0.0)),
             int(t.get("steps", 0)),
             float(t.get("steps_per_s", 0.0)),
+            float(t.get("cpu_time_s", math.nan)),
         )
         for name, t in (doc.get("stages") or {}).items()
         if isinstance(t, dict)
     }
-    return Timings(float(doc.get("wall_time_s", 0.0)), float(doc.get("steps_per_s", 0.0)), stages)
+    return Timings(
+        float(doc.get("wall_time_s", 0.0)),
+        float(doc.get("steps_per_s", 0.0)),
+        stages,
+        float(doc.get("cpu_time_s", math.nan)),
+    )
 
 
 def _steady(doc: Any) -> SteadyVerdict | None:
@@ -247,13 +257,15 @@ def summary_document(
     timings: dict[str, dict[str, float]],
     monitor: list[dict[str, float]],
     origin: dict[str, Any] | None = None,
+    cpu_time_s: float | None = None,
 ) -> dict[str, Any]:
     """summary.json's document from what the engine knows at the end of a run (``timings``:
     per stage, wall_time_s and steps; ``monitor``: the sampled series), all but its
     ``outputs``, which :func:`~lammps_heap.rundir.lifecycle.finish_run` adds once the files
     are final. The averaging window is given for a ``done`` run only. ``origin``: the
     from_pile.json of a run started from a shared pile (its stages' timings join the
-    run's, and ``settled_in`` names it)."""
+    run's, and ``settled_in`` names it). ``cpu_time_s``: the run process's CPU time (every
+    thread; on MPI ranks rank 0's), the point's core-seconds on one rank."""
     timings = timings_with_pile(origin, timings)
     steps_run = sum(t["steps"] for t in timings.values())
     run_wall = sum(t["wall_time_s"] for t in timings.values())
@@ -288,6 +300,7 @@ def summary_document(
         "steady": progress.steady,
         "timings": {
             "wall_time_s": wall_time_s,
+            "cpu_time_s": cpu_time_s,
             "steps_per_s": steps_run / run_wall if run_wall > 0 else 0.0,
             "stages": timings,
         },
