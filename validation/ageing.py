@@ -2,6 +2,7 @@
 from the tilt on.
 
     python validation/ageing.py [RUN_DIR] [--window 500000] [--out validation/results/ageing]
+                                [--protocols]
 
 RUN_DIR: a run directory with its profile blocks and snapshots, live or archived in raw/
 (default: the point of validation/store/ageing). Every window of --window steps from the
@@ -11,7 +12,10 @@ validation study): h, h_v, the flow rate (monitor.csv) and lambda in every readi
 their errors. Writes ageing.csv (one row per window) and ageing.png/.pdf (each quantity
 against the time since the tilt), and fits lambda(t) in each reading to a logarithm
 lambda = a + b ln(t) and a power law lambda = c t^p (ageing_fits.csv, weighted, under the
-package's error rule), against a constant (chi2/dof of each).
+package's error rule), against a constant (chi2/dof of each). --protocols: each
+(transient, window) of TRANSIENTS x WIDTHS measured on the same trajectory, its steps
+against the committed protocol's and its distance from the late value
+(ageing_protocols.csv): what a shorter protocol would have reported.
 """
 
 from __future__ import annotations
@@ -48,51 +52,108 @@ WORDS = {"lambda_below_h": "below h (the paper's)", "lambda_top": "top two decad
 COLUMNS = ("h", "h_velocity", "phi0", *READINGS)
 
 
+class Trajectory:
+    """A run's profile blocks and snapshots from the tilt on, live or archived in raw/,
+    any window of which is analysed as the package analyses an averaging window (use as a
+    context manager: archives are decompressed for its lifetime)."""
+
+    def __init__(self, run_dir: Path, solid_fraction: str = "projected") -> None:
+        self.config = load_config(run_dir / rundir.CONFIG)
+        summary = rundir.read_json(run_dir / rundir.SUMMARY) or {}
+        state = rundir.read_json(run_dir / rundir.STATE) or {}  # a live run: its checkpoint's
+        tilt = (summary.get("steps") or {}).get("tilt") or state.get("tilt_step")
+        if tilt is None:
+            raise SystemExit(f"{run_dir}: not tilted yet (no tilt step in summary.json or "
+                             "state.json)")  # fmt: skip
+        self.tilt, self.dt = int(tilt), self.config.protocol.timestep
+        self.run_dir, self.solid_fraction = run_dir, solid_fraction
+        self.monitor = pd.read_csv(run_dir / rundir.MONITOR)
+        self.cell = cell_of(self.config)
+
+    def __enter__(self) -> Trajectory:
+        self._files = raw.raw_files(self.run_dir)
+        files = self._files.__enter__()
+        self.chunks = read_ave_chunk(files[raw.PROFILES])
+        self.last = int(self.chunks["step"].max())
+        self.dump = files[raw.SNAPSHOTS]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._files.__exit__(*exc)
+
+    def measure(self, lo: int, hi: int) -> dict:
+        """Every quantity over the window (lo, hi] of steps, with its error (max of the
+        fit's under the error rule and the time-block jackknife's), and the flow rate."""
+        window = (lo, hi)
+        snaps = read_snapshots(self.dump, *window) if self.dump is not None else []
+        profiles = build_profiles(self.chunks, self.cell, window, snaps or None)
+        column = phi_column_of(profiles.table, self.solid_fraction)
+        found = table_fits(profiles.table, column)
+        jack = block_jackknife(self.chunks, self.cell, window, snaps, profiles.table, column)
+        row = {"first_step": lo, "last_step": hi, "t": ((lo + hi) / 2 - self.tilt) * self.dt,
+               "n_blocks": profiles.n_blocks, "n_snapshots": profiles.n_snapshots}  # fmt: skip
+        for q in COLUMNS:
+            fit_name, param = QUANTITIES[q]
+            fit = found[fit_name]
+            ok = fit.ok and param in fit.params
+            row[q] = fit[param].value if ok else math.nan
+            err = fit[param].stderr if ok else math.nan
+            row[f"{q}_err"] = float(np.fmax(err, jack.get(q, math.nan))) if ok else math.nan
+            if q in READINGS:
+                row[f"{q}_lo"], row[f"{q}_hi"] = fit.window or (math.nan, math.nan)
+        monitor = self.monitor
+        inside = (monitor["step"] > lo) & (monitor["step"] <= hi)
+        mean, err = mean_and_error(monitor["flow_rate"][inside].to_numpy()[:, None])
+        row["flow_rate"], row["flow_rate_err"] = float(mean[0]), float(err[0])
+        print(f"  window ({lo}, {hi}]: h {row['h']:.3g}, lambda_below_h "
+              f"{row['lambda_below_h']:.3g}, lambda_top {row['lambda_top']:.3g}",
+              file=sys.stderr)  # fmt: skip
+        return row
+
+
 def windows(run_dir: Path, width: int, solid_fraction: str = "projected") -> pd.DataFrame:
     """One row per window of ``width`` steps from the tilt: its steps, its time since the
     tilt (sqrt(d/g), at the window's middle) and every quantity with its error."""
-    config = load_config(run_dir / rundir.CONFIG)
-    summary = rundir.read_json(run_dir / rundir.SUMMARY) or {}
-    state = rundir.read_json(run_dir / rundir.STATE) or {}  # a live run: its checkpoint's
-    tilt = (summary.get("steps") or {}).get("tilt") or state.get("tilt_step")
-    if tilt is None:
-        raise SystemExit(f"{run_dir}: not tilted yet (no tilt step in summary.json or state.json)")
-    tilt = int(tilt)
-    dt = config.protocol.timestep
-    monitor = pd.read_csv(run_dir / rundir.MONITOR)
-    cell = cell_of(config)
-    rows = []
-    with raw.raw_files(run_dir) as files:
-        chunks = read_ave_chunk(files[raw.PROFILES])
-        last = int(chunks["step"].max())
-        dump = files[raw.SNAPSHOTS]
-        for lo in range(tilt, last - width + 1, width):
-            window = (lo, lo + width)
-            snaps = read_snapshots(dump, *window) if dump is not None else []
-            profiles = build_profiles(chunks, cell, window, snaps or None)
-            column = phi_column_of(profiles.table, solid_fraction)
-            found = table_fits(profiles.table, column)
-            jack = block_jackknife(chunks, cell, window, snaps, profiles.table, column)
-            row = {"first_step": lo, "last_step": lo + width,
-                   "t": (lo + width / 2 - tilt) * dt, "n_blocks": profiles.n_blocks,
-                   "n_snapshots": profiles.n_snapshots}  # fmt: skip
-            for q in COLUMNS:
-                fit_name, param = QUANTITIES[q]
-                fit = found[fit_name]
-                ok = fit.ok and param in fit.params
-                row[q] = fit[param].value if ok else math.nan
-                err = fit[param].stderr if ok else math.nan
-                row[f"{q}_err"] = float(np.fmax(err, jack.get(q, math.nan))) if ok else math.nan
-                if q in READINGS:
-                    row[f"{q}_lo"], row[f"{q}_hi"] = fit.window or (math.nan, math.nan)
-            inside = (monitor["step"] > window[0]) & (monitor["step"] <= window[1])
-            mean, err = mean_and_error(monitor["flow_rate"][inside].to_numpy()[:, None])
-            row["flow_rate"], row["flow_rate_err"] = float(mean[0]), float(err[0])
-            rows.append(row)
-            print(f"  window ({lo}, {lo + width}]: h {row['h']:.3g}, lambda_below_h "
-                  f"{row['lambda_below_h']:.3g}, lambda_top {row['lambda_top']:.3g}",
-                  file=sys.stderr)  # fmt: skip
-    return pd.DataFrame(rows)
+    with Trajectory(run_dir, solid_fraction) as run:
+        return pd.DataFrame([run.measure(lo, lo + width)
+                             for lo in range(run.tilt, run.last - width + 1, width)])  # fmt: skip
+
+
+# The protocols compared: the committed one (a transient of 1.5e6 steps, the detector's
+# minimum, then 1.5e6 averaged) and shorter ones, each a window of the same trajectory.
+TRANSIENTS = (500_000, 1_000_000, 1_500_000, 2_000_000, 3_000_000)
+WIDTHS = (500_000, 1_000_000, 1_500_000)
+COMMITTED = (1_500_000, 1_500_000)
+
+
+def protocols(run_dir: Path, late_from: int = 5_000_000) -> pd.DataFrame:
+    """Each (transient T, window W): the window (tilt + T, tilt + T + W] analysed as an
+    averaging window, its steps in all (settle + T + W, as a point's LAMMPS cost), and each
+    quantity's difference from the late value (the window from tilt + ``late_from`` to the
+    end) in units of the two errors combined."""
+    with Trajectory(run_dir) as run:
+        late = run.measure(run.tilt + late_from, run.last)
+        settle = run.config.protocol.settle_steps
+        rows = []
+        for transient in TRANSIENTS:
+            for width in WIDTHS:
+                lo = run.tilt + transient
+                if lo + width > run.tilt + late_from:
+                    continue
+                row = {"transient": transient, "width": width,
+                       "steps": settle + transient + width,
+                       **run.measure(lo, lo + width)}  # fmt: skip
+                for q in ("h", *READINGS):
+                    err = math.hypot(row[f"{q}_err"], late[f"{q}_err"])
+                    row[f"{q}_late"] = late[q]
+                    row[f"{q}_late_err"] = late[f"{q}_err"]
+                    row[f"{q}_off_sigma"] = (row[q] - late[q]) / err if err > 0 else math.nan
+                rows.append(row)
+    table = pd.DataFrame(rows)
+    base = table[(table["transient"] == COMMITTED[0]) & (table["width"] == COMMITTED[1])]
+    if len(base):
+        table["cost_vs_committed"] = table["steps"] / float(base["steps"].iloc[0])
+    return table
 
 
 def time_fits(table: pd.DataFrame) -> pd.DataFrame:
@@ -151,6 +212,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("run_dir", nargs="?", type=Path)
     parser.add_argument("--window", type=int, default=500_000)
     parser.add_argument("--out", type=Path, default=HERE / "results" / "ageing")
+    parser.add_argument("--protocols", action="store_true",
+                        help="also compare shorter protocols with the committed one: "
+                        "ageing_protocols.csv")  # fmt: skip
     args = parser.parse_args(argv)
     run_dir = args.run_dir
     if run_dir is None:
@@ -168,6 +232,13 @@ def main(argv: list[str] | None = None) -> int:
     with pd.option_context("display.width", 200, "display.max_columns", 20):
         print(table[["t", "h", "h_velocity", "flow_rate", *READINGS]].to_string(index=False))
         print(forms.to_string(index=False))
+    if args.protocols:
+        table = protocols(run_dir)
+        table.to_csv(args.out / "ageing_protocols.csv", index=False, float_format="%.6g")
+        shown = ["transient", "width", "cost_vs_committed", "h", "h_err", "h_off_sigma",
+                 "lambda_below_h", "lambda_below_h_err", "lambda_below_h_off_sigma"]  # fmt: skip
+        with pd.option_context("display.width", 200, "display.max_columns", 20):
+            print(table[[c for c in shown if c in table]].to_string(index=False))
     return 0
 
 
