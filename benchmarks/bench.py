@@ -511,7 +511,7 @@ def bench_pile(repeats: int) -> dict:
 PAPER_SETTINGS = [
     "grains.pile_height=100", "material.mu_w=1.0", "protocol.theta=64",
     "protocol.settle_steps=600000", "protocol.transient_steps=100000",
-    "protocol.average_steps=10000", "protocol.restart_every=0", "steady.mode=fixed",
+    "protocol.average_steps=50000", "protocol.restart_every=0", "steady.mode=fixed",
     "steady.settled_energy=0", "steady.target_rel_error=0", "output.dump_every=0",
 ]  # fmt: skip
 # (MPI ranks, OpenMP threads per rank); threads through LAMMPS's own command-line switches
@@ -564,6 +564,7 @@ def run_timed(restart: str, steps: int, threads: int) -> None:
         # LAMMPS's own account of what ran: "2 by 1 by 1 MPI processor grid", the /omp styles
         grid = re.findall(r"(\d+ by \d+ by \d+) MPI processor grid", text)
         omp_styles = sorted(set(re.findall(r"\b([\w/]+/omp)\b", text)))
+        omp_styles += re.findall(r"Last active /omp style is (.+)", text)
         print(
             json.dumps(
                 {
