@@ -111,6 +111,13 @@ def test_run_draws_its_pictures_and_plot_run_dir_redraws_them(run, capsys):
     assert sorted(Path(p).name for p in printed) == sorted(lh.plots.FIGURE_FILES)
     for name in lh.plots.FIGURE_FILES:
         assert (out / name).stat().st_size > 5000, name
+    # Drawn again, the same pictures byte for byte (a PDF without its creation date; the
+    # run's own drawing differs from a redraw in the last digits of positions: it plots
+    # the profiles in memory, a redraw reads them back from profiles.csv)
+    drawn = {name: (out / name).read_bytes() for name in lh.plots.FIGURE_FILES}
+    assert cli.main(["plot", str(out)]) == 0
+    for name in lh.plots.FIGURE_FILES:
+        assert (out / name).read_bytes() == drawn[name], name
 
 
 @pytest.mark.lammps

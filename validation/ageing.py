@@ -43,6 +43,7 @@ from lammps_heap.analysis.profiles import build_profiles
 from lammps_heap.analysis.stats import mean_and_error
 from lammps_heap.config import load_config
 from lammps_heap.outputs import read_ave_chunk, read_snapshots
+from lammps_heap.plots.common import save
 from lammps_heap.rundir import raw
 
 HERE = Path(__file__).resolve().parent
@@ -203,8 +204,7 @@ def figure(table: pd.DataFrame, out: Path) -> None:
     d.set(xscale="log", xlabel=r"time since the tilt / $\sqrt{d/g}$",
           ylabel="the readings' windows: y / d")  # fmt: skip
     d.legend(fontsize="x-small", frameon=False, ncol=2)
-    for ext in ("png", "pdf"):
-        fig.savefig(out / f"ageing.{ext}", dpi=110)
+    save(fig, out, "ageing", dpi=110)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -40,6 +40,7 @@ import lammps_heap as lh
 from lammps_heap import plots
 from lammps_heap.analysis import fits
 from lammps_heap.analysis.stats import combine_replicas
+from lammps_heap.plots.common import save
 
 HERE = Path(__file__).resolve().parent
 FLOWING = ("done",)
@@ -483,8 +484,7 @@ def _figure(ncols: int = 1, size=(5.5, 4.5)):
 
 def _save(fig: Figure, out: Path, name: str) -> None:
     (out / "figures").mkdir(parents=True, exist_ok=True)
-    for ext in ("png", "pdf"):
-        fig.savefig(out / "figures" / f"{name}.{ext}", dpi=130)
+    save(fig, out / "figures", name, dpi=130)
 
 
 def _series(table: pd.DataFrame, stores: dict[str, Path]) -> list[plots.ProfileSeries]:

@@ -95,9 +95,10 @@ def label_inset(inset: Axes, xlabel: str, ylabel: str) -> None:
 
 
 def save(fig: Figure | SubFigure, folder: Path, name: str, dpi: int = 150) -> list[Path]:
-    """Write ``folder/name.png`` and ``folder/name.pdf``; returns both paths."""
+    """Write ``folder/name.png`` and ``folder/name.pdf``; returns both paths. The PDF
+    carries no creation date, so that the same figure gives the same bytes."""
     paths = [folder / f"{name}.png", folder / f"{name}.pdf"]
     root = fig if isinstance(fig, Figure) else fig.figure
     root.savefig(paths[0], dpi=dpi)
-    root.savefig(paths[1])
+    root.savefig(paths[1], metadata={"CreationDate": None})
     return paths
