@@ -631,9 +631,10 @@ def _idle_cpu(config: dict, dashboard: str | None, seconds: float) -> tuple[floa
 
     from lammps_heap.sweep.execution import POLL_S, STATUS_POLL_S
 
+    options = {"dashboard": dashboard is not None, "dashboard_address": dashboard or "127.0.0.1:0"}
     with dask.config.set(config):
         cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                               dashboard_address=dashboard, silence_logs=40)  # fmt: skip
+                               silence_logs=40, scheduler_kwargs=options)  # fmt: skip
     client = Client(cluster)
     try:
         future = client.submit(_sleeper, seconds + 10, pure=False)

@@ -62,7 +62,7 @@ STATUS_POLL_S = 5.0  # how often the index learns which points run and which que
 # behind a long point. The rest quiet Dask's own clocks while a point runs for half an
 # hour: with its defaults (an event-loop tick every 20 ms in every server, a statistical
 # profiler every 10 ms in the worker, the dashboard) the sweep's own processes took 10 % of
-# a core from the points' LAMMPS, 2.8 % with these (benchmarks/bench.py dask-idle).
+# a core from the points' LAMMPS, 3 % with these (benchmarks/bench.py dask-idle).
 QUIET_DASK = {
     "distributed.scheduler.worker-saturation": 1.0,
     "distributed.admin.tick.interval": "1s",
@@ -397,7 +397,10 @@ def _start_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
         with dask.config.set(QUIET_DASK):
             cluster = LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True,
-                dashboard_address=None, silence_logs=logging.ERROR,
+                silence_logs=logging.ERROR,
+                # no dashboard; the scheduler's HTTP server (always there) on a free
+                # local port, so that two sweeps do not both ask for 8787
+                scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
             )  # fmt: skip
     finally:
         if previous is not None:
