@@ -543,7 +543,9 @@ def run_timed(restart: str, steps: int, threads: int) -> None:
 
     from lammps_heap.config import load_config
 
-    setup = [f"read_restart {restart}", *restart_commands(load_config(None, PAPER_SETTINGS))]
+    # the deck's processor grid (along the flow), set before the restart makes the box
+    setup = ["processors * 1 1", f"read_restart {restart}",
+             *restart_commands(load_config(None, PAPER_SETTINGS))]  # fmt: skip
     omp = ["-sf", "omp", "-pk", "omp", str(threads)] if threads > 1 else []
     WORK.mkdir(exist_ok=True)
     os.chdir(WORK)
