@@ -573,7 +573,8 @@ def test_a_pile_settled_once_gives_its_angles_the_straight_runs_results(shared):
         log = (run_dir / "log.lammps").read_text()
         assert log.startswith(pile_log)
         own = log[len(pile_log) :]  # what LAMMPS ran for this point: from the tilt on
-        assert own.startswith("read_restart    checkpoint.160000.restart")
+        # (the deck's processor grid first: it must precede the box the restart makes)
+        assert own.startswith("processors      * 1 1\nread_restart    checkpoint.160000.restart")
         chunks = (summary["steps"]["final"] - 160000) // 2000  # thermo_every
         assert own.count("Loop time of") == chunks
         assert pile_log.count("Loop time of") == 160000 // 2000
