@@ -111,19 +111,21 @@ def dense_state(mass_model: str) -> Path:
     return restart
 
 
-def restart_commands(config) -> list[str]:
+def restart_setup(config, restart: Path) -> list[str]:
     """The commands that put a deck's definitions (contact law, walls, fixes, computes,
-    profile sampling) onto a restart of the tilted heap: those the engine replays when it
-    resumes a run in the measure stage."""
+    profile sampling) onto a restart of the tilted heap, as the engine resumes a run in
+    the measure stage: the deck's grid (BEFORE_RESTART_COMMANDS), read_restart, then the
+    commands it replays."""
     from lammps_heap.deck import render_deck, split_stages
-    from lammps_heap.engine import REPLAY_COMMANDS, deck_commands
+    from lammps_heap.engine import BEFORE_RESTART_COMMANDS, REPLAY_COMMANDS, deck_commands
 
     stages = split_stages(render_deck(config))
+    commands = [c for name in ("build", "settle", "glue", "pretilt", "tilt", "flow", "measure")
+                for c in deck_commands(stages[name])]  # fmt: skip
     return [
-        command
-        for name in ("build", "settle", "glue", "pretilt", "tilt", "flow", "measure")
-        for command in deck_commands(stages[name])
-        if command.split()[0] in REPLAY_COMMANDS
+        *(c for c in deck_commands(stages["build"]) if c.split()[0] in BEFORE_RESTART_COMMANDS),
+        f"read_restart {restart}",
+        *(c for c in commands if c.split()[0] in REPLAY_COMMANDS),
     ]
 
 
@@ -165,7 +167,7 @@ def kernel_variants() -> dict[str, list[str]]:
             config = load_config(
                 None, [*STATE_SETTINGS, f"material.mass_model={model}", f"material.kernel={kernel}"]
             )
-            variants[f"{model}/{kernel}"] = [f"read_restart {restart}", *restart_commands(config)]
+            variants[f"{model}/{kernel}"] = restart_setup(config, restart)
     chute = (HERE / "chute.lmp").read_text().splitlines()
     variants["chute reference (3D, gran/hooke/history)"] = [
         line for line in chute if line.strip() and not line.lstrip().startswith("#")
@@ -543,9 +545,7 @@ def run_timed(restart: str, steps: int, threads: int) -> None:
 
     from lammps_heap.config import load_config
 
-    # the deck's processor grid (along the flow), set before the restart makes the box
-    setup = ["processors * 1 1", f"read_restart {restart}",
-             *restart_commands(load_config(None, PAPER_SETTINGS))]  # fmt: skip
+    setup = restart_setup(load_config(None, PAPER_SETTINGS), Path(restart))
     omp = ["-sf", "omp", "-pk", "omp", str(threads)] if threads > 1 else []
     WORK.mkdir(exist_ok=True)
     os.chdir(WORK)
@@ -593,7 +593,9 @@ def bench_parallel(steps: int, repeats: int) -> dict:
         for name, (ranks, threads) in PARALLEL_VARIANTS.items():
             argv = [str(Path(__file__)), "_timed", str(restart), str(steps), str(threads)]
             command, env = mpiexec_command(ranks, [])
-            command = [*command[: command.index("-m")], *argv]  # this script, not the package
+            # this script, not the package; one rank without mpiexec, as `run` starts it
+            start = command.index("-m") if ranks > 1 else command.index(sys.executable)
+            command = [*command[:start], *([] if ranks > 1 else [sys.executable]), *argv]
             env["OMP_NUM_THREADS"] = str(threads)
             out = subprocess.run(command, env=env, check=True, capture_output=True, text=True)
             result = json.loads(out.stdout.strip().splitlines()[-1])

@@ -40,6 +40,7 @@ from lammps_heap.analysis.measure import (
     table_fits,
 )
 from lammps_heap.analysis.profiles import build_profiles
+from lammps_heap.analysis.results import stated_estimate
 from lammps_heap.analysis.stats import mean_and_error
 from lammps_heap.config import load_config
 from lammps_heap.outputs import read_ave_chunk, read_snapshots
@@ -95,13 +96,10 @@ class Trajectory:
                "n_blocks": profiles.n_blocks, "n_snapshots": profiles.n_snapshots}  # fmt: skip
         for q in COLUMNS:
             fit_name, param = QUANTITIES[q]
-            fit = found[fit_name]
-            ok = fit.ok and param in fit.params
-            row[q] = fit[param].value if ok else math.nan
-            err = fit[param].stderr if ok else math.nan
-            row[f"{q}_err"] = float(np.fmax(err, jack.get(q, math.nan))) if ok else math.nan
+            est = stated_estimate(found[fit_name], param, jack.get(q, math.nan))
+            row[q], row[f"{q}_err"] = (est.value, est.stderr) if est else (math.nan, math.nan)
             if q in READINGS:
-                row[f"{q}_lo"], row[f"{q}_hi"] = fit.window or (math.nan, math.nan)
+                row[f"{q}_lo"], row[f"{q}_hi"] = found[fit_name].window or (math.nan, math.nan)
         monitor = self.monitor
         inside = (monitor["step"] > lo) & (monitor["step"] <= hi)
         mean, err = mean_and_error(monitor["flow_rate"][inside].to_numpy()[:, None])

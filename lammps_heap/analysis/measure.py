@@ -38,6 +38,7 @@ from lammps_heap.analysis.results import (
     Analysis,
     CoarseAnalysis,
     _num,
+    stated_estimate,
 )
 from lammps_heap.analysis.stats import jackknife_error
 from lammps_heap.config import SimulationConfig, contact, load_config
@@ -587,8 +588,6 @@ def precision(
     out = {}
     for name in (*PRECISION_QUANTITIES, config.steady.target_reading):
         fit_name, param = QUANTITIES[name]
-        fit = found[fit_name]
-        ok = fit.ok and param in fit.params and fit[param].value > 0
-        err = float(np.fmax(fit[param].stderr, jack.get(name, math.nan))) if ok else math.inf
-        out[name] = err / fit[param].value if ok else math.inf
+        est = stated_estimate(found[fit_name], param, jack.get(name, math.nan))
+        out[name] = est.stderr / est.value if est is not None and est.value > 0 else math.inf
     return out

@@ -55,6 +55,20 @@ QUANTITIES = {
     "I0": ("mu_of_i", "I0"),
 }
 READINGS = ("lambda", "lambda_top", "lambda_below_h", "lambda_displacement")
+
+
+def stated_estimate(
+    fit: fits.FitResult | None, param: str, jackknife: float
+) -> fits.Estimate | None:
+    """A fitted parameter with its stated error: the larger of the fit's (widened by the
+    error rule of lammps_heap.analysis.fits) and the time-block jackknife's (nan: none);
+    None when the fit could not be made (docs/analysis.md, "Errors")."""
+    if fit is None or not fit.ok or param not in fit.params:
+        return None
+    est = fit.params[param]
+    return fits.Estimate(est.value, float(np.fmax(est.stderr, jackknife)))
+
+
 # The fewest decay lengths between the bed rows and the bottom of a creep window for the
 # bed not to bend it (FitAccess.bed_limited).
 BED_CLEARANCE = 6.0
@@ -105,12 +119,7 @@ class FitAccess:
         if name not in QUANTITIES:
             raise AnalysisError(f"no quantity {name!r}; one of {', '.join(QUANTITIES)}")
         fit_name, param = QUANTITIES[name]
-        result = self.fit(fit_name)
-        if result is None or not result.ok or param not in result.params:
-            return None
-        est = result.params[param]
-        jack = self.jackknife.get(name, math.nan)
-        return fits.Estimate(est.value, float(np.fmax(est.stderr, jack)))
+        return stated_estimate(self.fit(fit_name), param, self.jackknife.get(name, math.nan))
 
     def bed_clearance(self, reading: str) -> float:
         """How far above the bed a lambda reading's window starts, in units of that

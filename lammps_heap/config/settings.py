@@ -44,10 +44,11 @@ LATTICE_OVER_D_MAX = 1.05
 SETTLED_ENERGY = 0.1
 # The averaging stops once phi0, h and lambda (steady.target_reading) have this relative
 # standard error (issue 20): the seed replicas (validation/REPORT.md, "Replicas") put a
-# seed-to-seed scatter of 4-5 % on h (9 % on lambda_top) that no longer window of one pile
+# seed-to-seed scatter of 4 % on h (8 % on lambda_top) that no longer window of one pile
 # removes, and the stated error of lambda_below_h is about its replicas' spread (SD /
-# stated 0.70, 6 dof). On the paper's pile the three reach it within the shortest window,
-# MIN_AVERAGE_STEPS (measured on the replicas: h 2.5-4.4 %, lambda_below_h 2.9-4.4 %).
+# stated 1.1, four seeds of three configurations). On the paper's pile the three reach it
+# within the shortest window, MIN_AVERAGE_STEPS (measured on the replicas: h 2.5-4.4 %,
+# lambda_below_h 2.9-4.4 %).
 TARGET_REL_ERROR = 0.05
 # The shortest averaging window with the target on: 10 blocks of 5e4 steps (5 jackknife
 # groups of 2 blocks), 35 sqrt(d/g) at the default time step, the window of the reduced

@@ -14,6 +14,7 @@ opened by lammps_heap.session, from the deck lammps_heap.deck renders. The way i
 from __future__ import annotations
 
 from lammps_heap.engine.run import (
+    BEFORE_RESTART_COMMANDS,
     REPLAY_COMMANDS,
     HeapRun,
     StopRequest,
@@ -21,6 +22,7 @@ from lammps_heap.engine.run import (
 )
 
 __all__ = [
+    "BEFORE_RESTART_COMMANDS",
     "REPLAY_COMMANDS",
     "HeapRun",
     "StopRequest",

@@ -50,6 +50,9 @@ REPLAY_COMMANDS = frozenset(
         "restart",
     }
 )  # fmt: skip
+# Commands of the deck's build stage that must come before the box exists: replayed
+# before read_restart (the processor grid, heap.lmp.j2: a restart makes the box).
+BEFORE_RESTART_COMMANDS = frozenset({"processors"})
 # The engine runs every command of the deck, its ``restart`` too, and replays it after a
 # resume. Skipping it (so that each restart was written once, the engine checkpointing at
 # the same steps) changed every trajectory from the first restart step on: LAMMPS
@@ -337,6 +340,9 @@ class HeapRun:
         if self.rank == 0:
             rundir.set_aside_for_resume(self.run_dir, self.progress.step)
         self._open_lammps(append_log=True)
+        for command in deck_commands(stages[names[0]]):
+            if _first_word(command) in BEFORE_RESTART_COMMANDS:
+                self._lmp.command(command)
         self._command(self.templates.resume(self.progress.step))
         current = names.index(self.progress.stage)
         for name in names[: current + 1]:
