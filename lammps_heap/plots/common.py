@@ -99,6 +99,11 @@ def save(fig: Figure | SubFigure, folder: Path, name: str, dpi: int = 150) -> li
     carries no creation date, so that the same figure gives the same bytes."""
     paths = [folder / f"{name}.png", folder / f"{name}.pdf"]
     root = fig if isinstance(fig, Figure) else fig.figure
+    engine = root.get_layout_engine()
     root.savefig(paths[0], dpi=dpi)
+    # The PNG's draw laid the figure out; the PDF keeps that layout instead of computing
+    # it again (a fifth of a run's drawing time: benchmarks/RESULTS.md, "Analysis").
+    root.set_layout_engine("none")
     root.savefig(paths[1], metadata={"CreationDate": None})
+    root.set_layout_engine(engine)
     return paths
