@@ -522,30 +522,42 @@ PAPER_SETTINGS = [
 PARALLEL_VARIANTS = {"1 rank": (1, 1), "2 MPI ranks": (2, 1), "2 OpenMP threads": (1, 2)}
 
 
-def paper_state() -> Path:
-    """The final restart of the flowing paper pile (made if missing, ~5-8 minutes)."""
+def paper_settings(pile_height: float) -> list[str]:
+    """PAPER_SETTINGS on a pile of this height (d); a lower pile settles for fewer steps
+    (2e5 below 50 d: the bench times a flowing state, it measures nothing on the pile)."""
+    if pile_height == 100.0:
+        return PAPER_SETTINGS
+    settle = 600000 if pile_height >= 50 else 200000
+    return [*PAPER_SETTINGS, f"grains.pile_height={pile_height:g}",
+            f"protocol.settle_steps={settle}"]  # fmt: skip
+
+
+def paper_state(pile_height: float = 100.0) -> Path:
+    """The final restart of the flowing paper pile (made if missing, ~5-8 minutes), or of
+    the same heap on a lower pile."""
     from lammps_heap.config import load_config
 
-    run_dir = WORK / "state-paper"
+    name = "state-paper" if pile_height == 100.0 else f"state-paper-{pile_height:g}d"
+    run_dir = WORK / name
     restart = run_dir / "final.restart"
     if restart.exists():
         return restart
-    print(f"making the flowing paper pile in {run_dir} (5-8 minutes)", flush=True)
-    config = load_config(None, PAPER_SETTINGS)
+    print(f"making the flowing pile in {run_dir} (minutes)", flush=True)
+    config = load_config(None, paper_settings(pile_height))
     summary = lammps_heap.run_point(config, run_dir, force=True, verbose=False, figures=False)
     if summary["status"] != "done":
         raise SystemExit(f"state run ended {summary['status']}: {summary['message']}")
     return restart
 
 
-def run_timed(restart: str, steps: int, threads: int) -> None:
+def run_timed(restart: str, steps: int, threads: int, pile_height: float) -> None:
     """One variant, on however many ranks mpiexec gave it: the state's restart, the
     deck's definitions, 1000 warm-up steps and ``steps`` timed; rank 0 prints a JSON line."""
     from lammps import lammps
 
     from lammps_heap.config import load_config
 
-    setup = restart_setup(load_config(None, PAPER_SETTINGS), Path(restart))
+    setup = restart_setup(load_config(None, paper_settings(pile_height)), Path(restart))
     omp = ["-sf", "omp", "-pk", "omp", str(threads)] if threads > 1 else []
     WORK.mkdir(exist_ok=True)
     os.chdir(WORK)
@@ -580,18 +592,20 @@ def run_timed(restart: str, steps: int, threads: int) -> None:
         )
 
 
-def bench_parallel(steps: int, repeats: int) -> dict:
+def bench_parallel(steps: int, repeats: int, pile_height: float = 100.0) -> dict:
     """A lone point on two cores: 2 MPI ranks against 2 OpenMP threads against 1 rank,
-    interleaved, from the same flowing state of the paper's pile; steps/s per variant and
-    each one's ratio to 1 rank."""
+    interleaved, from the same flowing state of the paper's pile (or of a lower pile);
+    steps/s per variant and each one's ratio to 1 rank."""
     from lammps_heap._mpi import mpiexec_command
 
-    restart = paper_state()
+    restart = paper_state(pile_height)
     runs: dict[str, list[float]] = {name: [] for name in PARALLEL_VARIANTS}
     layout: dict[str, dict] = {}
+    natoms = 0
     for r in range(repeats):
         for name, (ranks, threads) in PARALLEL_VARIANTS.items():
-            argv = [str(Path(__file__)), "_timed", str(restart), str(steps), str(threads)]
+            argv = [str(Path(__file__)), "_timed", str(restart), str(steps), str(threads),
+                    f"{pile_height:g}"]  # fmt: skip
             command, env = mpiexec_command(ranks, [])
             # this script, not the package; one rank without mpiexec, as `run` starts it
             start = command.index("-m") if ranks > 1 else command.index(sys.executable)
@@ -600,6 +614,7 @@ def bench_parallel(steps: int, repeats: int) -> dict:
             out = subprocess.run(command, env=env, check=True, capture_output=True, text=True)
             result = json.loads(out.stdout.strip().splitlines()[-1])
             runs[name].append(result["steps_per_s"])
+            natoms = result["atoms"]
             layout[name] = {k: result[k] for k in ("ranks", "grid", "omp_styles")}
             print(f"[{r + 1}/{repeats}] {name:18s} {result['steps_per_s']:7.0f} steps/s "
                   f"({result['atoms']} grains; grid {result['grid']}; "
@@ -609,9 +624,53 @@ def bench_parallel(steps: int, repeats: int) -> dict:
     print(f"\nmedian of {repeats}, {steps} steps each, against 1 rank:")
     for name, sps in median.items():
         print(f"  {name:18s} {sps:7.0f} steps/s  {sps / base:5.2f}x")
-    return {"steps": steps, "repeats": repeats, "steps_per_s": runs, "layout": layout,
+    return {"steps": steps, "repeats": repeats, "pile_height": pile_height,
+            "grains": natoms, "steps_per_s": runs, "layout": layout,
             "median": median,
             "ratio_to_1_rank": {name: sps / base for name, sps in median.items()}}  # fmt: skip
+
+
+def bench_lone(repeats: int, pile_height: float) -> dict:
+    """A lone `lammps-heap run` on one rank (--ranks 1) and as it starts by default (2
+    ranks from 500 grains on 2 cores, the pile built on one), interleaved: the command's
+    wall time, and its LAMMPS stages before and after the tilt (summary.json)."""
+    WORK.mkdir(parents=True, exist_ok=True)
+    settings = [f"grains.pile_height={pile_height:g}", "material.mu_w=1.0",
+                "protocol.theta=64", "protocol.settle_steps=200000",
+                "protocol.transient_steps=200000", "protocol.average_steps=100000",
+                "steady.mode=fixed", "steady.settled_energy=0"]  # fmt: skip
+    variants = {"1 rank": ["--ranks", "1"], "default": []}
+    out: dict[str, dict[str, list[float]]] = {
+        name: {"wall_s": [], "pile_s": [], "after_tilt_s": []} for name in variants
+    }
+    grains, ranks = 0, {}
+    for r in range(repeats):
+        for name, flags in variants.items():
+            run_dir = WORK / f"lone-{'one' if flags else 'default'}"
+            argv = [sys.executable, "-m", "lammps_heap", "run", "--out", str(run_dir),
+                    "--force", "--quiet", *flags]  # fmt: skip
+            for setting in settings:
+                argv += ["--set", setting]
+            t0 = time.perf_counter()
+            subprocess.run(argv, check=True, capture_output=True)
+            wall = time.perf_counter() - t0
+            summary = json.loads((run_dir / "summary.json").read_text())
+            stages = summary["timings"]["stages"]
+            pile = sum(stages[k]["wall_time_s"] for k in ("build", "settle", "glue"))
+            after = sum(t["wall_time_s"] for k, t in stages.items()
+                        if k not in ("build", "settle", "glue"))  # fmt: skip
+            ranks[name] = {k: t.get("ranks") for k, t in stages.items()}
+            grains = summary["bed"]["grains"] + summary["bed"]["mobile"]
+            for key, value in zip(out[name], (wall, pile, after), strict=True):
+                out[name][key].append(value)
+            print(f"[{r + 1}/{repeats}] {name:8s} {wall:6.1f} s (pile {pile:5.1f} s, after "
+                  f"the tilt {after:5.1f} s)", flush=True)  # fmt: skip
+    median = {name: {k: statistics.median(v) for k, v in d.items()} for name, d in out.items()}
+    ratio = {k: median["1 rank"][k] / median["default"][k] for k in median["default"]}
+    print(f"{grains} grains; median ratios 1 rank / default: " +
+          ", ".join(f"{k} {v:.2f}x" for k, v in ratio.items()))  # fmt: skip
+    return {"pile_height": pile_height, "grains": grains, "settings": settings, "runs": out,
+            "ranks": ranks, "median": median, "speedup": ratio}  # fmt: skip
 
 
 # ------------------------------------------------------------------ the sweep's own CPU
@@ -709,10 +768,15 @@ def main(argv: list[str] | None = None) -> int:
     par = sub.add_parser("parallel")
     par.add_argument("--steps", type=int, default=20000)
     par.add_argument("--repeats", type=int, default=3)
+    par.add_argument("--pile-height", type=float, default=100.0)
+    lo = sub.add_parser("lone")
+    lo.add_argument("--repeats", type=int, default=2)
+    lo.add_argument("--pile-height", type=float, default=35.0)
     t = sub.add_parser("_timed")  # internal: one variant of parallel, on its ranks
     t.add_argument("restart")
     t.add_argument("steps", type=int)
     t.add_argument("threads", type=int)
+    t.add_argument("pile_height", type=float)
     v = sub.add_parser("_variant")  # internal: the target run under callgrind
     v.add_argument("name")
     v.add_argument("steps", type=int)
@@ -720,11 +784,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.what == "_variant":
         run_variant(args.name, args.steps)
     elif args.what == "_timed":
-        run_timed(args.restart, args.steps, args.threads)
+        run_timed(args.restart, args.steps, args.threads, args.pile_height)
     elif args.what == "dask-idle":
         save("dask-idle", bench_dask_idle(args.repeats))
     elif args.what == "parallel":
-        save("parallel", bench_parallel(args.steps, args.repeats))
+        name = "parallel" if args.pile_height == 100.0 else f"parallel-{args.pile_height:g}d"
+        save(name, bench_parallel(args.steps, args.repeats, args.pile_height))
+    elif args.what == "lone":
+        save("lone", bench_lone(args.repeats, args.pile_height))
     elif args.what == "instructions":
         save("instructions", bench_instructions(args.steps))
     elif args.what == "kernels":

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 from pathlib import Path
 
 import pandas as pd
@@ -50,6 +51,27 @@ logger = logging.getLogger(__name__)
 
 # Run statuses whose run directory holds data worth drawing.
 DRAWN = ("done", "arrested", "not_steady")
+# A lone run gets 2 MPI ranks (ranks=None) when the machine has 2 cores for it and the pile
+# has at least this many grains. 2 ranks against one, steps/s of a flowing pile
+# (benchmarks/RESULTS.md, "A lone point's two cores"): 0.82x at 320 grains, 1.30x at 587,
+# 1.35x at 935, 1.49-1.55x at 2670 (the paper's pile).
+AUTO_RANKS_MIN_GRAINS = 500
+
+
+def auto_ranks(config: SimulationConfig) -> int:
+    """The MPI ranks a lone run of ``config`` uses by default: 2 when this process may run
+    on 2 cores, the pile has at least AUTO_RANKS_MIN_GRAINS grains and mpiexec is there,
+    else 1."""
+    import shutil
+    import sys
+
+    affinity = getattr(os, "sched_getaffinity", None)
+    cores = len(affinity(0)) if affinity is not None else (os.cpu_count() or 1)
+    here = os.path.dirname(sys.executable)
+    mpiexec = shutil.which("mpiexec", path=here) or shutil.which("mpiexec")
+    if cores < 2 or config.grains.count < AUTO_RANKS_MIN_GRAINS or mpiexec is None:
+        return 1
+    return 2
 
 
 def run_point(
@@ -58,7 +80,7 @@ def run_point(
     *,
     resume: bool = False,
     force: bool = False,
-    ranks: int = 1,
+    ranks: int | None = None,
     verbose: bool | None = None,
     figures: bool = True,
     overrides: Overrides = None,
@@ -69,7 +91,12 @@ def run_point(
     ``config``: a :class:`SimulationConfig`, the path of a TOML configuration, or None
     (the paper's values), with ``overrides`` (``{"protocol.theta": 40}``) on top; None
     when resuming (``resume=True`` goes on from the newest checkpoint of ``run_dir``).
-    ``force=True`` overwrites a directory that holds a run. ``ranks``: MPI ranks.
+    ``force=True`` overwrites a directory that holds a run. ``ranks``: MPI ranks (None:
+    :func:`auto_ranks`: 2 for a pile of 500 grains or more on a machine with 2 cores).
+    The pile is built on one rank whatever ``ranks`` says (LAMMPS draws the grain
+    diameters per rank, so a pile built on one rank is the same on every machine), and
+    the ranks go on from its checkpoint; the trajectory from there depends on the ranks
+    (the statistics do not), which summary.json's stage timings record.
     ``verbose``: progress bars (None: on a terminal or in a notebook). ``figures``: draw
     the run's pictures into ``run_dir`` when it ends (:func:`plot_run`). ``pile``: a settled
     pile's directory (a sweep's ``piles/<key>``, lammps_heap.rundir.pile) that this fresh
@@ -80,7 +107,7 @@ def run_point(
     directory (a second gets :class:`~lammps_heap.errors.RunInProgress`). This is the one
     way into a run: ``lammps-heap run`` and a sweep's point processes call it too.
     """
-    if ranks < 1:
+    if ranks is not None and ranks < 1:
         raise ConfigError("{ranks|--ranks}", ranks, "must be >= 1")
     if not isinstance(config, SimulationConfig) and not resume:
         config = load_config(config, overrides)
@@ -95,12 +122,13 @@ def run_point(
             planned, path, resuming = rundir.plan_run(None, run_dir, resume=True)
         else:
             planned, path, resuming = rundir.plan_run(given, run_dir, resume=resume, force=force)
-        if ranks == 1:
+        ranks = auto_ranks(planned) if ranks is None else ranks
+        stop_after = rundir.pile_stop_after(path)
+        if ranks == 1 or stop_after is not None:  # a shared pile is built on one rank
             reporters = default_reporters(path, verbose)
-            stop_after = rundir.pile_stop_after(path)
             summary = engine.HeapRun(planned, path, reporters, stop_after).execute(resume=resuming)
         else:
-            summary = _run_on_ranks(path, ranks, resuming, verbose)
+            summary = _run_on_ranks(planned, path, ranks, resuming, verbose)
         if figures and summary.status in DRAWN:
             try:
                 plot_run(summary.run_dir)
@@ -109,10 +137,19 @@ def run_point(
     return summary
 
 
-def _run_on_ranks(path: Path, ranks: int, resuming: bool, verbose: bool | None) -> RunSummary:
+def _run_on_ranks(
+    config: SimulationConfig, path: Path, ranks: int, resuming: bool, verbose: bool | None
+) -> RunSummary:
     """The prepared run directory run by ``ranks`` MPI processes of ``lammps-heap run
-    --execute`` (each a :class:`~lammps_heap.engine.HeapRun`; rank 0 writes the files);
-    the caller holds the lock."""
+    --execute`` (each a :class:`~lammps_heap.engine.HeapRun`; rank 0 writes the files),
+    after its pile is built here on one rank; the caller holds the lock."""
+    if not (resuming and rundir.has_pile(path)):
+        run = engine.HeapRun(config, path, default_reporters(path, verbose), rundir.PILE_STOP,
+                             hand_over=True)  # fmt: skip
+        summary = run.execute(resume=resuming)
+        if summary.status != "interrupted" or run.stop.requested:
+            return summary  # failed, or stopped by a signal: the run ends here
+        resuming = True
     argv = ["run", "--execute", str(path), "--mode", "resume" if resuming else "fresh"]
     argv += ["--quiet"] if verbose is False else []
     command, env = mpiexec_command(ranks, argv)

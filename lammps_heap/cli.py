@@ -123,7 +123,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     _interrupt.working()  # imports done: Ctrl-C stops the command from here on
     if args.execute is not None:  # an MPI rank: the parent prepared the run directory
         return _execute_rank(args)
-    if args.ranks < 1:
+    if args.ranks is not None and args.ranks < 1:
         raise ConfigError("--ranks", args.ranks, "must be >= 1")
     if args.resume is None and args.out is None:
         raise ConfigError("--out", None, "give the run directory: run CONFIG --out DIR")
@@ -299,8 +299,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true", help="overwrite a finished run in DIR")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument(
-        "--ranks", type=int, default=1, help="MPI ranks (mpiexec from the mpich wheel)"
-    )
+        "--ranks", type=int, default=None,
+        help="MPI ranks (mpiexec from the mpich wheel; default: 2 on a machine with 2 cores "
+        "for a pile of 500 grains or more, else 1; the pile is built on one rank)",
+    )  # fmt: skip
     run.add_argument("--execute", metavar="DIR", help=argparse.SUPPRESS)
     # A sweep's point processes draw no pictures (the sweep draws its own figures).
     run.add_argument("--no-figures", dest="figures", action="store_false", help=argparse.SUPPRESS)

@@ -74,6 +74,11 @@ class Lammps:
         """This process's MPI rank (0 on one rank)."""
         return int(self.lmp.extract_setting("world_rank"))
 
+    @property
+    def ranks(self) -> int:
+        """How many MPI ranks run this instance."""
+        return int(self.lmp.extract_setting("world_size"))
+
     def scalar(self, compute_id: str) -> float:
         """A global scalar compute."""
         from lammps.constants import LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR

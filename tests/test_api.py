@@ -79,8 +79,33 @@ def run(tmp_path_factory) -> tuple[Path, lh.RunSummary]:
     return out, summary
 
 
-@pytest.mark.lammps
+def test_a_lone_run_takes_two_ranks_for_a_big_pile_on_two_cores(monkeypatch):
+    from lammps_heap import api
+
+    big = lh.load_config(None, {"grains.count": api.AUTO_RANKS_MIN_GRAINS})
+    small = lh.load_config(None, {"grains.count": api.AUTO_RANKS_MIN_GRAINS - 1})
+    monkeypatch.setattr(api.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    monkeypatch.setattr(shutil, "which", lambda name, path=None: "/usr/bin/mpiexec")
+    assert (api.auto_ranks(big), api.auto_ranks(small)) == (2, 1)
+    monkeypatch.setattr(api.os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    assert api.auto_ranks(big) == 1  # one core: no second rank to give
+    monkeypatch.setattr(api.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3}, raising=False)
+    assert api.auto_ranks(big) == 2  # measured on 2; more are not guessed
+    monkeypatch.setattr(shutil, "which", lambda name, path=None: None)
+    assert api.auto_ranks(big) == 1  # no mpiexec: one rank, no error
+
+
+def test_a_sweep_gives_its_point_processes_their_ranks(tmp_path):
+    # A point process's ranks are the sweep's (--ranks 1 by default), never the lone run's
+    # default, which follows the machine: two workers must not start four ranks.
+    from lammps_heap.sweep import store
+
+    command = store._command(tmp_path, resume=False, force=False)
+    assert command[command.index("--ranks") + 1] == "1"
+
+
 @pytest.mark.slow
+@pytest.mark.lammps
 def test_run_point_returns_a_typed_summary(run):
     out, summary = run
     assert isinstance(summary, lh.RunSummary)

@@ -432,13 +432,16 @@ def test_sigterm_to_the_parent_of_two_ranks_stops_the_ranks(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(
         [sys.executable, "-m", "lammps_heap", "run", str(TINY), "--out", str(out), "--quiet",
-         "--ranks", "2", "--set", "protocol.settle_steps=2000000"],
+         "--ranks", "2", "--set", "steady.mode=fixed",
+         "--set", "protocol.transient_steps=4000000"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    deadline = time.monotonic() + 120
+    # The pile is built on one rank in the parent; the ranks start after it, from the
+    # tilt on: wait until they run (their grid in the log).
+    deadline = time.monotonic() + 180
     while time.monotonic() < deadline:
         log = out / "log.lammps"
-        if log.exists() and "Step" in log.read_text(errors="replace"):
+        if log.exists() and "2 by 1 by 1" in log.read_text(errors="replace"):
             break
         time.sleep(0.1)
     family = psutil.Process(proc.pid).children(recursive=True)

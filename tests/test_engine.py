@@ -374,11 +374,23 @@ def test_two_ranks_run_the_same_protocol(one_rank, tmp_path):
     assert summary["status"] == "done"
     assert "processors" not in summary
     assert "2 by" in (out / "log.lammps").read_text()  # LAMMPS split the box over 2 ranks
-    # The protocol of the one-rank run: the same steps, stages, window and blocks, every
-    # grain there. Not the same numbers: the deck draws the diameters with an atom-style
-    # random() whose stream is per rank (measured: other sizes, a bed of 8 grains for 10,
-    # kinetic energy 91 for 86 m g d at step 2000), so only the protocol is compared.
     ref = json.loads((one_rank / "summary.json").read_text())
+    # The pile is built on one rank, then 2 ranks go on from its checkpoint: the same pile
+    # as the one-rank run's, bit for bit (the deck draws the diameters with an atom-style
+    # random() whose stream is per rank: built on 2 ranks it was another pile, a bed of 8
+    # grains for 10), and each stage says on how many ranks it ran.
+    ranks = {k: t["ranks"] for k, t in summary["timings"]["stages"].items()}
+    assert ranks == {"build": 1, "settle": 1, "glue": 1, "pretilt": 2, "tilt": 2, "flow": 2,
+                     "measure": 2, "finish": 2}  # fmt: skip
+    assert summary["bed"] == ref["bed"]
+    monitor, _ = rundir.read_monitor(out / "monitor.csv")
+    ref_monitor, _ = rundir.read_monitor(one_rank / "monitor.csv")
+    tilt = summary["steps"]["tilt"]
+    assert [r for r in monitor if r["step"] <= tilt] == [
+        r for r in ref_monitor if r["step"] <= tilt
+    ]
+    # The protocol of the one-rank run: the same steps, stages, window and blocks, every
+    # grain there.
     assert summary["steps"] == ref["steps"]
     stage_steps = {k: t["steps"] for k, t in summary["timings"]["stages"].items()}
     assert stage_steps == {k: t["steps"] for k, t in ref["timings"]["stages"].items()}
@@ -386,9 +398,12 @@ def test_two_ranks_run_the_same_protocol(one_rank, tmp_path):
         assert (out / name).exists() == (one_rank / name).exists(), name
         if (one_rank / name).exists():
             assert _block_steps(out / name, kind) == _block_steps(one_rank / name, kind), name
-    monitor, _ = rundir.read_monitor(out / "monitor.csv")
-    assert [r["step"] for r in monitor] == [r["step"] for r in rundir.read_monitor(
-        one_rank / "monitor.csv")[0]]  # fmt: skip
+    assert [r["step"] for r in monitor] == [r["step"] for r in ref_monitor]
+    # After the tilt the ranks sum forces in another order, so the trajectories part; the
+    # flow they make is the same (measured: kinetic energy after the tilt within 8 %).
+    after = [r["ke_mobile"] for r in monitor if r["step"] > tilt]
+    ref_after = [r["ke_mobile"] for r in ref_monitor if r["step"] > tilt]
+    assert np.mean(after) == pytest.approx(np.mean(ref_after), rel=0.2)
     ((_, final),) = read_dump(out / "final.dump")
     assert sorted(final["id"]) == list(range(1, 81))
     assert summary["bed"]["grains"] + summary["bed"]["mobile"] == 80

@@ -101,7 +101,10 @@ class StopRequest:
 
 class HeapRun:
     """One parameter point in one run directory. ``stop_after``: a stage name (a shared
-    pile's run, lammps_heap.rundir.pile): checkpoint at its end and stop, ``settled``."""
+    pile's run, lammps_heap.rundir.pile): checkpoint at its end and stop, ``settled``.
+    ``hand_over=True`` with it: stop there as ``interrupted`` instead, for MPI ranks to go
+    on from that checkpoint (a lone run's pile is built on one rank,
+    :func:`lammps_heap.run_point`)."""
 
     def __init__(
         self,
@@ -109,10 +112,12 @@ class HeapRun:
         run_dir: Path,
         reporters: list[Reporter] | None = None,
         stop_after: str | None = None,
+        hand_over: bool = False,
     ) -> None:
         if stop_after is not None and stop_after not in STAGES:
             raise RunError(f"stop_after = {stop_after!r} is not a stage ({', '.join(STAGES)})")
         self.stop_after = stop_after
+        self.hand_over = hand_over
         self.config = config
         self.run_dir = Path(run_dir).resolve()
         self.reporters = reporters if reporters is not None else []
@@ -296,6 +301,12 @@ class HeapRun:
             if name == self.stop_after:
                 if not replayed:  # (a resume into this stage starts from its checkpoint)
                     self._checkpoint()
+                if self.hand_over:
+                    return "interrupted", (
+                        f"the pile is built on one rank: the run goes on from "
+                        f"checkpoint.{self.progress.step}.restart on MPI ranks; if they "
+                        f"do not start, resume with: lammps-heap run --resume {self.run_dir}"
+                    )
                 return "settled", (
                     f"the pile is ready: checkpoint.{self.progress.step}.restart at the end of "
                     f"stage {name} (step {self.progress.step})"
@@ -332,6 +343,11 @@ class HeapRun:
         the index of the stage to go on with (its definitions already replayed)."""
         names = list(stages)
         self.progress = checkpoint.progress
+        current = names.index(self.progress.stage)
+        # the stages an earlier process ran to their end keep their timings
+        done = names[: current + (1 if self.progress.stage_done else 0)]
+        earlier = (rundir.read_json(self.run_dir / rundir.SUMMARY) or {}).get("timings") or {}
+        self.timings = {k: v for k, v in (earlier.get("stages") or {}).items() if k in done}
         self.monitor, dropped = rundir.read_monitor(
             self.run_dir / rundir.MONITOR, self.progress.step
         )
@@ -344,7 +360,6 @@ class HeapRun:
             if _first_word(command) in BEFORE_RESTART_COMMANDS:
                 self._lmp.command(command)
         self._command(self.templates.resume(self.progress.step))
-        current = names.index(self.progress.stage)
         for name in names[: current + 1]:
             for command in deck_commands(stages[name]):
                 if _first_word(command) in REPLAY_COMMANDS:
@@ -367,11 +382,17 @@ class HeapRun:
                 return "interrupted"
         elapsed = time.monotonic() - t0
         steps = self.progress.step - step0
+        cpu = time.process_time() - cpu0  # every thread of this process
+        before = self.timings.get(name) if replayed else None
+        if before:  # a resume at this stage's end: its timing is an earlier process's
+            elapsed, cpu = elapsed + before["wall_time_s"], cpu + before.get("cpu_time_s", 0.0)
+            steps += int(before["steps"])
         self.timings[name] = {
             "wall_time_s": elapsed,
-            "cpu_time_s": time.process_time() - cpu0,  # every thread of this process
+            "cpu_time_s": cpu,
             "steps": steps,
             "steps_per_s": steps / elapsed if elapsed > 0 and steps else 0.0,
+            "ranks": before.get("ranks", self._lmp.ranks) if before else self._lmp.ranks,
         }
         if steps:
             self._log(

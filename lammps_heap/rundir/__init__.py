@@ -78,6 +78,7 @@ from lammps_heap.rundir.lifecycle import finish_run, plan_run, prepare_run_dir
 from lammps_heap.rundir.lock import is_locked, lock_holder, locked
 from lammps_heap.rundir.pile import (
     PILE_STOP,
+    has_pile,
     mark_pile,
     pile_checkpoint,
     pile_origin,
@@ -139,6 +140,7 @@ __all__ = [
     "commit_checkpoint",
     "finish_run",
     "finished_evidence",
+    "has_pile",
     "inspect",
     "is_locked",
     "iter_checkpoints",

@@ -71,6 +71,18 @@ def pile_stop_after(run_dir: Path) -> str | None:
     return stage if stage in PILE_STAGES else None
 
 
+def has_pile(run_dir: Path) -> bool:
+    """Whether the run in ``run_dir`` has built its pile: its newest good checkpoint lies
+    at the end of :data:`PILE_STOP` or after it."""
+    checkpoint = inspect(run_dir, check_lock=False, verify=False).resume
+    if checkpoint is None:
+        return False
+    progress = checkpoint.progress
+    return progress.stage not in PILE_STAGES or (
+        progress.stage == PILE_STOP and progress.stage_done
+    )
+
+
 def pile_origin(run_dir: Path) -> dict[str, Any] | None:
     """A point's from_pile.json: the pile it started from (None: it settled its own)."""
     return read_json(Path(run_dir) / FROM_PILE)

@@ -178,7 +178,7 @@ def _command(run_dir: Path, resume: bool, force: bool, ranks: int = 1) -> list[s
     else:
         argv = ["run", str(run_dir / rundir.CONFIG), "--out", str(run_dir)]
         argv += ["--force"] if force else []
-    argv += ["--ranks", str(ranks)] if ranks > 1 else []
+    argv += ["--ranks", str(ranks)]  # always: a lone run's default follows the machine
     return [sys.executable, "-m", "lammps_heap", *argv, "--quiet", "--no-figures"]
 
 
