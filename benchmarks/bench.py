@@ -470,10 +470,23 @@ def bench_pile(repeats: int) -> dict:
     sweep_file = WORK / "pile.toml"
     sweep_file.write_text(pile_sweep())
     variants = {"shared": [], "straight": ["--no-share-settle"]}
-    wall: dict[str, list[float]] = {name: [] for name in variants}
+    wall: dict[str, list[float]] = {name: [] for name in [*variants, "one by one"]}
     settle: dict[str, list[float]] = {name: [] for name in variants}
     runs_s: dict[str, list[float]] = {name: [] for name in variants}
     for _ in range(repeats):
+        # the baseline: the three points as three `lammps-heap run` commands, each
+        # with its analysis and pictures, as a user runs them one by one
+        t0 = time.perf_counter()
+        for theta in (30.0, 32.0, 34.0):
+            run_dir = WORK / f"pile-one-{theta:g}"
+            subprocess.run(
+                [sys.executable, "-m", "lammps_heap", "run", str(TINY), "--out", str(run_dir),
+                 "--force", "--quiet", "--set", f"protocol.theta={theta:g}",
+                 "--set", "steady.mode=fixed"],
+                check=True, capture_output=True,
+            )  # fmt: skip
+        wall["one by one"].append(time.perf_counter() - t0)
+        print(f"one by one: {wall['one by one'][-1]:.1f} s", flush=True)
         for name, flags in variants.items():
             store = WORK / f"pile-{name}"
             subprocess.run(["rm", "-rf", str(store)], check=True)
@@ -501,10 +514,12 @@ def bench_pile(repeats: int) -> dict:
                   f"{settle[name][-1]:.1f} s)", flush=True)  # fmt: skip
     median = {name: statistics.median(v) for name, v in wall.items()}
     ratio = median["straight"] / median["shared"]
+    against_runs = median["one by one"] / median["shared"]
     print(f"median: shared {median['shared']:.1f} s, straight {median['straight']:.1f} s: "
-          f"{ratio:.2f}x")  # fmt: skip
+          f"{ratio:.2f}x; one by one {median['one by one']:.1f} s: "
+          f"{against_runs:.2f}x")  # fmt: skip
     return {"wall_s": wall, "runs_s": runs_s, "settle_s": settle, "median_s": median,
-            "speedup": ratio}  # fmt: skip
+            "speedup": ratio, "speedup_against_runs": against_runs}  # fmt: skip
 
 
 # ------------------------------------------------------------------ a lone point's cores
