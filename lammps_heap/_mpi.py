@@ -48,16 +48,43 @@ def lib_dir() -> str | None:
 
 
 # ------------------------------------------------------------------ launching ranks
+# A lone run gets 2 MPI ranks when the machine has 2 cores for it and the pile has at least
+# this many grains. 2 ranks against one, steps/s of a flowing pile (benchmarks/RESULTS.md,
+# "A lone point's two cores"): 0.82x at 320 grains, 1.30x at 587, 1.35x at 935, 1.49-1.55x
+# at 2670 (the paper's pile).
+AUTO_RANKS_MIN_GRAINS = 500
+
+
+def free_cores() -> int:
+    """The cores this process may run on."""
+    affinity = getattr(os, "sched_getaffinity", None)
+    return len(affinity(0)) if affinity is not None else (os.cpu_count() or 1)
+
+
+def _mpiexec() -> str | None:
+    import shutil
+
+    here = str(os.path.dirname(sys.executable))
+    return shutil.which("mpiexec", path=here) or shutil.which("mpiexec")
+
+
+def auto_ranks(grains: int, cores: int | None = None) -> int:
+    """The MPI ranks a run of a pile of ``grains`` grains uses by default on ``cores``
+    cores (None: :func:`free_cores`): 2 when there are 2 cores, the pile has at least
+    AUTO_RANKS_MIN_GRAINS grains and mpiexec is there, else 1."""
+    cores = free_cores() if cores is None else cores
+    if cores < 2 or grains < AUTO_RANKS_MIN_GRAINS or _mpiexec() is None:
+        return 1
+    return 2
+
+
 def mpiexec_command(ranks: int, argv: list[str]) -> tuple[list[str], dict[str, str]]:
     """The mpiexec command line (from the mpich wheel, beside this Python) and the
     environment (libmpi on LD_LIBRARY_PATH) that run ``python -m lammps_heap ARGV`` on
     ``ranks`` MPI ranks."""
-    import shutil
-
     from lammps_heap.errors import ConfigError
 
-    here = str(os.path.dirname(sys.executable))
-    mpiexec = shutil.which("mpiexec", path=here) or shutil.which("mpiexec")
+    mpiexec = _mpiexec()
     if mpiexec is None:
         raise ConfigError("{ranks|--ranks}", ranks, "needs mpiexec (pip install 'lammps[mpi]')")
     env = dict(os.environ)

@@ -25,13 +25,12 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 from pathlib import Path
 
 import pandas as pd
 
 from lammps_heap import engine, rundir
-from lammps_heap._mpi import mpiexec_command, run_ranks
+from lammps_heap._mpi import auto_ranks, mpiexec_command, run_ranks
 from lammps_heap.analysis import (
     Analysis,
     Kernel,
@@ -51,27 +50,6 @@ logger = logging.getLogger(__name__)
 
 # Run statuses whose run directory holds data worth drawing.
 DRAWN = ("done", "arrested", "not_steady")
-# A lone run gets 2 MPI ranks (ranks=None) when the machine has 2 cores for it and the pile
-# has at least this many grains. 2 ranks against one, steps/s of a flowing pile
-# (benchmarks/RESULTS.md, "A lone point's two cores"): 0.82x at 320 grains, 1.30x at 587,
-# 1.35x at 935, 1.49-1.55x at 2670 (the paper's pile).
-AUTO_RANKS_MIN_GRAINS = 500
-
-
-def auto_ranks(config: SimulationConfig) -> int:
-    """The MPI ranks a lone run of ``config`` uses by default: 2 when this process may run
-    on 2 cores, the pile has at least AUTO_RANKS_MIN_GRAINS grains and mpiexec is there,
-    else 1."""
-    import shutil
-    import sys
-
-    affinity = getattr(os, "sched_getaffinity", None)
-    cores = len(affinity(0)) if affinity is not None else (os.cpu_count() or 1)
-    here = os.path.dirname(sys.executable)
-    mpiexec = shutil.which("mpiexec", path=here) or shutil.which("mpiexec")
-    if cores < 2 or config.grains.count < AUTO_RANKS_MIN_GRAINS or mpiexec is None:
-        return 1
-    return 2
 
 
 def run_point(
@@ -92,7 +70,8 @@ def run_point(
     (the paper's values), with ``overrides`` (``{"protocol.theta": 40}``) on top; None
     when resuming (``resume=True`` goes on from the newest checkpoint of ``run_dir``).
     ``force=True`` overwrites a directory that holds a run. ``ranks``: MPI ranks (None:
-    :func:`auto_ranks`: 2 for a pile of 500 grains or more on a machine with 2 cores).
+    ``lammps_heap._mpi.auto_ranks``: 2 for a pile of 500 grains or more on a machine with 2
+    cores).
     The pile is built on one rank whatever ``ranks`` says (LAMMPS draws the grain
     diameters per rank, so a pile built on one rank is the same on every machine), and
     the ranks go on from its checkpoint; the trajectory from there depends on the ranks
@@ -122,7 +101,7 @@ def run_point(
             planned, path, resuming = rundir.plan_run(None, run_dir, resume=True)
         else:
             planned, path, resuming = rundir.plan_run(given, run_dir, resume=resume, force=force)
-        ranks = auto_ranks(planned) if ranks is None else ranks
+        ranks = auto_ranks(planned.grains.count) if ranks is None else ranks
         stop_after = rundir.pile_stop_after(path)
         if ranks == 1 or stop_after is not None:  # a shared pile is built on one rank
             reporters = default_reporters(path, verbose)

@@ -385,8 +385,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="rerun the failed and damaged points (a killed one from its checkpoint)",
     )  # fmt: skip
     sweep.add_argument(
-        "--ranks", type=int, default=1,
-        help="MPI ranks per point (run --ranks N; a worker then needs N cores)",
+        "--ranks", type=int, default=None,
+        help="MPI ranks per point (run --ranks N; a worker then needs N cores; default: 1, "
+        "or 2 when a local sweep has one point to run on 2 cores)",
     )  # fmt: skip
     sweep.add_argument(
         "--no-share-settle", action="store_true",

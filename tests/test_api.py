@@ -80,19 +80,17 @@ def run(tmp_path_factory) -> tuple[Path, lh.RunSummary]:
 
 
 def test_a_lone_run_takes_two_ranks_for_a_big_pile_on_two_cores(monkeypatch):
-    from lammps_heap import api
+    from lammps_heap import _mpi
 
-    big = lh.load_config(None, {"grains.count": api.AUTO_RANKS_MIN_GRAINS})
-    small = lh.load_config(None, {"grains.count": api.AUTO_RANKS_MIN_GRAINS - 1})
-    monkeypatch.setattr(api.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
-    monkeypatch.setattr(shutil, "which", lambda name, path=None: "/usr/bin/mpiexec")
-    assert (api.auto_ranks(big), api.auto_ranks(small)) == (2, 1)
-    monkeypatch.setattr(api.os, "sched_getaffinity", lambda pid: {0}, raising=False)
-    assert api.auto_ranks(big) == 1  # one core: no second rank to give
-    monkeypatch.setattr(api.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3}, raising=False)
-    assert api.auto_ranks(big) == 2  # measured on 2; more are not guessed
-    monkeypatch.setattr(shutil, "which", lambda name, path=None: None)
-    assert api.auto_ranks(big) == 1  # no mpiexec: one rank, no error
+    big = _mpi.AUTO_RANKS_MIN_GRAINS
+    monkeypatch.setattr(_mpi, "_mpiexec", lambda: "/usr/bin/mpiexec")
+    assert (_mpi.auto_ranks(big, cores=2), _mpi.auto_ranks(big - 1, cores=2)) == (2, 1)
+    assert _mpi.auto_ranks(big, cores=1) == 1  # one core: no second rank to give
+    assert _mpi.auto_ranks(big, cores=4) == 2  # measured on 2; more are not guessed
+    monkeypatch.setattr(_mpi.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    assert _mpi.free_cores() == 2 and _mpi.auto_ranks(big) == 2  # the cores it may use
+    monkeypatch.setattr(_mpi, "_mpiexec", lambda: None)
+    assert _mpi.auto_ranks(big, cores=2) == 1  # no mpiexec: one rank, no error
 
 
 def test_a_sweep_gives_its_point_processes_their_ranks(tmp_path):

@@ -91,6 +91,29 @@ def test_full_grid_with_replicas_and_hashes():
     assert sweep.points[-1].config.protocol.theta == 34.0
 
 
+def test_a_local_sweep_gives_a_lone_point_the_cores_its_workers_leave(monkeypatch):
+    from types import SimpleNamespace
+
+    from lammps_heap import _mpi
+    from lammps_heap.sweep import execution
+
+    def jobs(*counts: int) -> list:
+        return [SimpleNamespace(point=SimpleNamespace(config=SimpleNamespace(
+            grains=SimpleNamespace(count=n)))) for n in counts]  # fmt: skip
+
+    monkeypatch.setattr(execution, "free_cores", lambda: 2)
+    monkeypatch.setattr(_mpi, "free_cores", lambda: 2)
+    monkeypatch.setattr(_mpi, "_mpiexec", lambda: "/usr/bin/mpiexec")
+    big = _mpi.AUTO_RANKS_MIN_GRAINS
+    assert execution.point_ranks(jobs(big), workers=2, scheduler=None) == 2
+    assert execution.point_ranks(jobs(big - 1), workers=2, scheduler=None) == 1  # too small
+    assert execution.point_ranks(jobs(big, big), workers=2, scheduler=None) == 1  # a core each
+    assert execution.point_ranks(jobs(big), workers=1, scheduler=None) == 1  # asked for one
+    assert execution.point_ranks(jobs(big), workers=2, scheduler="tcp://h:8786") == 1
+    monkeypatch.setattr(execution, "free_cores", lambda: 1)
+    assert execution.point_ranks(jobs(big), workers=2, scheduler=None) == 1  # one core
+
+
 def test_points_list_times_axes_and_nested_or_quoted_keys():
     data = _tiny(protocol={"theta": [30, 40]})  # what TOML makes of protocol.theta = [...]
     data["points"] = [
@@ -263,6 +286,22 @@ def test_sweep_on_a_local_cluster_runs_every_point_and_a_failure_costs_one(store
         assert sw.config_hash(load_config(run_dir / "config.toml").to_dict()) == entry["hash"]
     summary = rundir.read_json(store / failed["dir"] / "summary.json")
     assert summary["lammps_message"].startswith("ERROR: Lost atoms")
+
+
+@pytest.mark.lammps
+@pytest.mark.slow
+def test_a_sweep_point_on_two_ranks_builds_its_pile_on_one(tmp_path):
+    path = _write(tmp_path / "two.toml", TINY_BASE + "[axes]\nprotocol.theta = [34.0]\n")
+    out = tmp_path / "out"
+    code = cli.main(["sweep", str(path), "--out", str(out), "--workers", "1", "--ranks", "2",
+                     "--quiet"])  # fmt: skip
+    assert code == 0
+    (point,) = (out / "points").iterdir()
+    summary = rundir.read_json(point / "summary.json")
+    assert summary["status"] == "done"
+    ranks = {k: t["ranks"] for k, t in summary["timings"]["stages"].items()}
+    assert ranks["settle"] == 1 and ranks["flow"] == ranks["measure"] == 2
+    assert (point / "analysis.json").exists()
 
 
 @pytest.mark.lammps

@@ -25,6 +25,7 @@ from typing import Any
 
 from lammps_heap import rundir
 from lammps_heap._children import die_with_parent
+from lammps_heap._mpi import auto_ranks, free_cores
 from lammps_heap.engine.reporters import progress_bar, progress_wanted
 from lammps_heap.errors import ConfigError, LammpsHeapError, RunInProgress, spell
 from lammps_heap.sweep.figures import plot_sweep
@@ -438,6 +439,20 @@ class _Progress:
             self.bar.close()
 
 
+def point_ranks(jobs: list[Job], workers: int, scheduler: str | None) -> int:
+    """The MPI ranks of every point process of a local sweep: the cores its workers leave
+    over (workers // points), as far as a lone run would take them
+    (:func:`lammps_heap._mpi.auto_ranks`, by the smallest pile), else 1. On a 2-core
+    machine a sweep with one point to run gives it both cores. Points started on a
+    scheduler's workers get one rank (their cores are the cluster's business)."""
+    if scheduler is not None or not jobs:
+        return 1
+    spare = min(workers, free_cores()) // len(jobs)
+    if spare < 2:
+        return 1
+    return min(spare, min(auto_ranks(job.point.config.grains.count, spare) for job in jobs))
+
+
 def execute_jobs(
     sweep: Sweep,
     out: Path,
@@ -588,11 +603,13 @@ def run_sweep(
     quiet: bool | None = None,
     results: bool = True,
     figures: bool = True,
-    ranks: int = 1,
+    ranks: int | None = None,
     share_settle: bool | None = None,
 ) -> SweepReport:
     """Run every point of ``sweep`` not finished yet into ``out`` (each on ``ranks`` MPI
-    ranks); then analyse every finished point, gather the results and draw the figures.
+    ranks; None: :func:`point_ranks`, one unless the points to run are fewer than the
+    local workers); then analyse every finished point, gather the results and draw the
+    figures.
 
     ``workers`` local worker processes (default: every core), or ``scheduler``, the
     address of a running Dask scheduler; ``retry_failed`` reruns failed and damaged points;
@@ -608,7 +625,7 @@ def run_sweep(
     workers = (os.cpu_count() or 1) if workers is None else workers
     if workers < 1:
         raise ConfigError("{workers|--workers}", workers, "must be >= 1")
-    if ranks < 1:
+    if ranks is not None and ranks < 1:
         raise ConfigError("{ranks|--ranks}", ranks, "must be >= 1")
     if scheduler is not None:
         check_scheduler_address(scheduler)
@@ -636,6 +653,11 @@ def run_sweep(
         skipped = len(sweep.points) - len(jobs)
         logger.info(f"sweep {sweep.source}: {len(sweep.points)} points, {len(jobs)} to run, "
                     f"{skipped} finished already; into {out}")  # fmt: skip
+        if ranks is None:
+            ranks = point_ranks(jobs, workers, scheduler)
+            if ranks > 1:
+                logger.info(f"sweep: {len(jobs)} points to run on {workers} workers: "
+                            f"{ranks} MPI ranks each")  # fmt: skip
         with _Interrupt():
             status, notes, interrupted = execute_jobs(
                 sweep, out, jobs, status, workers=workers, scheduler=scheduler,
