@@ -22,6 +22,7 @@ from lammps_heap.engine.reporters import ProgressBar, default_reporters
 from lammps_heap.errors import ConfigError, RunDirError
 from lammps_heap.rundir import raw
 from lammps_heap.sweep.grid import SweepAnalysis
+from lammps_heap.sweep.store import FINISHED_OK
 
 from .conftest import TINY
 
@@ -244,18 +245,20 @@ def test_a_sweep_store_written_before_is_read(tmp_path):
         shutil.copytree(store, copy)
         index = sw.read_index(copy)
         # The directories are the truth (an index committed mid-sweep says "running" of a
-        # point that has finished since): every finished point is read, each store has
-        # one, and an unfinished one (interrupted, pending, queued) has no analysis.
+        # point that has finished since): every finished point (done, or arrested or not
+        # steady: analysed all the same) is read, each store has one, and an unfinished
+        # one (interrupted, pending, queued) has no analysis.
         finished = 0
         for entry in index["points"]:
             point = copy / entry["dir"]
-            if rundir.inspect(point, verify=False).status != "done":
+            status = rundir.inspect(point, verify=False).status
+            if status not in FINISHED_OK:
                 assert not (point / "analysis.json").exists(), entry["dir"]
                 continue
             finished += 1
             assert (point / "analysis.json").exists(), entry["dir"]
             (point / "analysis.json").touch()  # newer than summary.json, as the sweep left it
-            assert sw.stored_status(point) == "done", entry["dir"]
+            assert sw.stored_status(point) == status, entry["dir"]
             stored = json.loads((point / "analysis.json").read_text())
             # the validation study fits the projected disc sum (its sweep files say so)
             analysis, reason = sw.analyse_point(point, SweepAnalysis(solid_fraction="projected"))
