@@ -102,7 +102,7 @@ def save(fig: Figure | SubFigure, folder: Path, name: str, dpi: int = 150) -> li
     engine = root.get_layout_engine()
     root.savefig(paths[0], dpi=dpi)
     # The PNG's draw laid the figure out; the PDF keeps that layout instead of computing
-    # it again (a fifth of a run's drawing time: benchmarks/RESULTS.md, "Analysis").
+    # it again (plot_run of the tests' tiny run: 7.7 s against 10.4 s, 2026-12-17).
     root.set_layout_engine("none")
     root.savefig(paths[1], metadata={"CreationDate": None})
     root.set_layout_engine(engine)
