@@ -448,9 +448,7 @@ def point_ranks(jobs: list[Job], workers: int, scheduler: str | None) -> int:
     if scheduler is not None or not jobs:
         return 1
     spare = min(workers, free_cores()) // len(jobs)
-    if spare < 2:
-        return 1
-    return min(spare, min(auto_ranks(job.point.config.grains.count, spare) for job in jobs))
+    return min(auto_ranks(job.point.config.grains.count, spare) for job in jobs)
 
 
 def execute_jobs(
