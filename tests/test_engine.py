@@ -400,7 +400,7 @@ def test_two_ranks_run_the_same_protocol(one_rank, tmp_path):
             assert _block_steps(out / name, kind) == _block_steps(one_rank / name, kind), name
     assert [r["step"] for r in monitor] == [r["step"] for r in ref_monitor]
     # After the tilt the ranks sum forces in another order, so the trajectories part; the
-    # flow they make is the same (measured: kinetic energy after the tilt within 8 %).
+    # flow they make is the same (seen: the last monitored rows within 4-8 %).
     after = [r["ke_mobile"] for r in monitor if r["step"] > tilt]
     ref_after = [r["ke_mobile"] for r in ref_monitor if r["step"] > tilt]
     assert np.mean(after) == pytest.approx(np.mean(ref_after), rel=0.2)
