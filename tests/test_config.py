@@ -179,6 +179,18 @@ BAD_INPUTS = [
     (["protocol.restart_every=60000"], "protocol.restart_every", "multiple of protocol.block_"),
     (["steady.mode=sometimes"], "steady.mode", "must be one of detect, fixed"),
     (["steady.max_transient_steps=100000"], "steady.max_transient_steps", "must be >="),
+    (
+        ["steady.creep_watch_steps=12345"],
+        "steady.creep_watch_steps",
+        "multiple of protocol.block_steps",
+    ),
+    (["steady.creep_watch_steps=-50000"], "steady.creep_watch_steps", "must be >= 0 (0: off)"),
+    (
+        ["steady.mode=fixed", "steady.creep_watch_steps=500000"],
+        "steady.creep_watch_steps",
+        "with steady.mode = detect",
+    ),
+    (["steady.creep_max_z=0"], "steady.creep_max_z", "must be > 0"),
     (["protocol.lattice_spacing=1.1"], "protocol.lattice_spacing", "must not overlap"),
     (["grains.count=100", "grains.pile_height=10"], "grains.pile_height", "not both"),
 ]

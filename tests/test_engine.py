@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import re
 import signal
@@ -119,6 +120,23 @@ def test_a_finished_run_is_analysed_and_its_raw_archives_give_the_same_analysis(
         (copy / name).unlink()
     again = analyze_run_dir(copy).to_dict()
     assert {**again, "source": doc["source"]} == doc
+
+
+def test_a_window_of_a_run_is_stated_as_its_analysis_states_it(straight):
+    # What the engine's precision stop and creep watch see of a window: over the
+    # averaging window, the analysis's own values and stated errors.
+    from lammps_heap.analysis import analyze_run_dir, window_estimates
+
+    doc = analyze_run_dir(straight).to_dict()
+    config = load_config(straight / "config.toml")
+    names = ("phi0", "h", "lambda_below_h")
+    found = window_estimates(straight, config, tuple(doc["window"]), names)
+    for name in names:
+        assert found[name] is not None, name
+        assert found[name].value == pytest.approx(doc[name]["value"], rel=1e-12), name
+        assert found[name].stderr == pytest.approx(doc[name]["stderr"], rel=1e-12), name
+    # a window with no blocks in it: nothing to fit
+    assert window_estimates(straight, config, (0, 1000), names) == dict.fromkeys(names)
 
 
 def test_profiles_cover_the_tilt_on_one_block_each(straight):
@@ -492,3 +510,58 @@ def test_averaging_stops_once_phi0_h_and_lambda_reach_the_target_precision(tmp_p
     assert summary["steps"]["final"] == 220_000
     monkeypatch.undo()
     assert analysis.analyze_run_dir(tmp_path / "loose").window == (200_000, 220_000)
+
+
+@pytest.mark.slow
+def test_with_the_creep_watched_the_window_starts_once_lambda_stops_moving(tmp_path, monkeypatch):
+    # The creep windows' readings are given (9, 7, 5, 5.05 d, +- 0.1, in the order the
+    # engine asks for windows): the first two pairs differ by 14 sigma, the third agrees
+    # (z = 0.35), so the averaging window starts at the third creep check, after the
+    # windows that decided, and every window asked for is creep_watch_steps long, aligned on
+    # the tilt and follows the one before.
+    from lammps_heap import analysis
+    from lammps_heap.analysis.fits import Estimate
+
+    readings = iter([9.0, 7.0, 5.0, 5.05])
+    asked: list[tuple[int, int]] = []
+
+    def given(run_dir, config, window, names):
+        asked.append(window)
+        return {name: Estimate(next(readings), 0.1) for name in names}
+
+    monkeypatch.setattr(analysis, "window_estimates", given)
+    watched = ["steady.min_effective_samples=5", "steady.creep_watch_steps=10000"]
+    config = load_config(TINY, ["steady.max_transient_steps=600000", *watched])
+    summary = lh.run_point(config, tmp_path / "run", verbose=False, figures=False)
+    tilt = summary["steps"]["tilt"]
+    assert len(asked) == 4
+    for (lo, hi), (next_lo, _) in itertools.pairwise(asked):
+        assert hi - lo == 10_000 and (lo - tilt) % 10_000 == 0 and next_lo == hi
+    log = (tmp_path / "run" / "run.log").read_text()
+    checks = [line for line in log.splitlines() if "creep at step" in line]
+    assert len(checks) == 3
+    assert all("still moving" in c for c in checks[:2]) and "z = +0.35, settled" in checks[2]
+    decided = int(checks[2].split("creep at step ")[1].split(":")[0])
+    assert decided >= asked[-1][1]
+    assert summary["steps"]["averaging_window"][0] == decided
+    steady = json.loads((tmp_path / "run" / "steady.json").read_text())
+    assert steady["status"] == "steady" and steady["creep"]["settled"]
+    assert steady["creep"]["windows"] == [list(asked[-2]), list(asked[-1])]
+
+
+@pytest.mark.slow
+def test_a_creep_that_never_settles_leaves_the_run_not_steady(tmp_path, monkeypatch):
+    from lammps_heap import analysis
+    from lammps_heap.analysis.fits import Estimate
+
+    ageing = itertools.count(20.0, -1.0)  # lambda falls by 10 sigma a window, for ever
+    monkeypatch.setattr(analysis, "window_estimates", lambda run_dir, config, window, names: {
+        name: Estimate(next(ageing), 0.1) for name in names})  # fmt: skip
+    watched = ["steady.min_effective_samples=5", "steady.creep_watch_steps=10000"]
+    config = load_config(TINY, ["steady.max_transient_steps=120000", *watched])
+    summary = lh.run_point(config, tmp_path / "run", verbose=False, figures=False)
+    assert summary["status"] == "not_steady"
+    # the series were steady at some look (the creep was checked), the creep never
+    checks = [line for line in (tmp_path / "run" / "run.log").read_text().splitlines()
+              if "creep at step" in line]  # fmt: skip
+    assert checks and all("still moving" in c for c in checks)

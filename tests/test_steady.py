@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lammps_heap.engine.steady import detect_steady, drift_z, equilibration
+from lammps_heap.engine.steady import creep_settled, detect_steady, drift_z, equilibration
 
 
 def _ar1(rng, n, phi=0.5, sigma=1.0):
@@ -130,3 +130,33 @@ def test_grains_rocking_in_place_are_arrested_by_the_drift_rule():
                    ke_mobile=25.0 + rng.standard_normal(n))  # fmt: skip
     verdict = detect_steady(steps, flowing, **kwargs, arrested_drift=1e-3, length=25.0)
     assert verdict.status == "steady"
+
+
+WINDOWS = ((0, 500_000), (500_000, 1_000_000))
+
+
+def test_two_creep_windows_within_their_errors_are_settled():
+    # z = (6.2 - 6.0) / sqrt(0.3^2 + 0.4^2) = 0.4
+    check = creep_settled(WINDOWS, (6.0, 0.3), (6.2, 0.4), max_z=1.0)
+    assert check.z == pytest.approx(0.4)
+    assert check.settled
+    assert check.to_dict()["windows"] == [[0, 500_000], [500_000, 1_000_000]]
+    assert "z = +0.40, settled" in check.describe("lambda_below_h")
+
+
+def test_a_creep_still_ageing_is_not_settled_whichever_way_it_moves():
+    falling = creep_settled(WINDOWS, (8.1, 0.4), (6.0, 0.2), max_z=1.0)
+    assert falling.z == pytest.approx(-2.1 / np.hypot(0.4, 0.2))
+    assert not falling.settled
+    rising = creep_settled(WINDOWS, (6.0, 0.2), (6.5, 0.2), max_z=1.0)
+    assert not rising.settled and rising.z > 1
+    # the same pair within a looser bound
+    assert creep_settled(WINDOWS, (6.0, 0.2), (6.5, 0.2), max_z=2.0).settled
+
+
+def test_a_creep_window_whose_fit_failed_is_not_settled():
+    assert not creep_settled(WINDOWS, None, (6.0, 0.2), max_z=1.0).settled
+    assert not creep_settled(WINDOWS, (6.0, 0.2), None, max_z=1e9).settled
+    # exactly equal readings without errors: z = 0
+    assert creep_settled(WINDOWS, (6.0, 0.0), (6.0, 0.0), max_z=1.0).settled
+    assert not creep_settled(WINDOWS, (6.0, 0.0), (6.1, 0.0), max_z=1.0).settled

@@ -26,7 +26,8 @@ RECORDED = (
 
 @pytest.mark.validate
 def test_reference_point_has_a_steady_surface_flow_over_exponential_creep(tmp_path):
-    summary = lh.run_point(load_config(CONFIG), tmp_path / "run", verbose=False, figures=False)
+    config = load_config(CONFIG)
+    summary = lh.run_point(config, tmp_path / "run", verbose=False, figures=False, ranks=1)
     assert summary["status"] == "done"
     assert summary["walls"]["mean_grains_on_wall_lo"] > 50
     assert summary["walls"]["mean_grains_on_wall_hi"] > 50
@@ -100,7 +101,8 @@ def _rerun(store: str, theta: float, tmp_path: Path) -> tuple[dict, dict]:
     point = _committed(store, theta)
     committed = json.loads((point / "analysis.json").read_text())
     config = load_config(point / "config.toml", REDUCED)
-    summary = lh.run_point(config, tmp_path / "run", verbose=False, figures=False)
+    # one rank, as the committed point ran: two ranks would leave its trajectory at the tilt
+    summary = lh.run_point(config, tmp_path / "run", verbose=False, figures=False, ranks=1)
     assert summary["status"] == "done"
     # the study's definition: the tanh fit on the projected disc sum (REPORT.md)
     return analyze_run_dir(tmp_path / "run", solid_fraction="projected").to_dict(), committed
@@ -216,7 +218,8 @@ def _new_seed(store: str, theta: float, tmp_path: Path) -> tuple[dict, dict]:
     independent = {"steady.settled_energy": 0.0, "protocol.seed": NEW_SEED}
     config = load_config(point / "config.toml", independent)
     assert config.protocol.seed != committed_seed(point)
-    summary = lh.run_point(config, tmp_path / "run", verbose=False, figures=False)
+    # one rank, as the committed points ran: the checks leave the other core to the runs
+    summary = lh.run_point(config, tmp_path / "run", verbose=False, figures=False, ranks=1)
     assert summary["status"] == "done"
     return analyze_run_dir(tmp_path / "run", solid_fraction="projected").to_dict(), committed
 

@@ -205,6 +205,12 @@ def figure(table: pd.DataFrame, out: Path) -> None:
     save(fig, out, "ageing", dpi=110)
 
 
+def ageing_point() -> Path | None:
+    """The ageing run's point directory in validation/store/ageing, if it is there."""
+    found = sorted((HERE / "store" / "ageing" / "points").glob("*"))
+    return found[0] if found else None
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", nargs="?", type=Path)
@@ -214,13 +220,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="also compare shorter protocols with the committed one: "
                         "ageing_protocols.csv")  # fmt: skip
     args = parser.parse_args(argv)
-    run_dir = args.run_dir
+    run_dir = args.run_dir or ageing_point()
     if run_dir is None:
-        found = sorted((HERE / "store" / "ageing" / "points").glob("*"))
-        if not found:
-            print("no ageing point in validation/store/ageing: run its sweep", file=sys.stderr)
-            return 2
-        run_dir = found[0]
+        print("no ageing point in validation/store/ageing: run its sweep", file=sys.stderr)
+        return 2
     table = windows(run_dir, args.window)
     args.out.mkdir(parents=True, exist_ok=True)
     table.to_csv(args.out / "ageing.csv", index=False, float_format="%.6g")

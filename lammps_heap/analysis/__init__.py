@@ -27,6 +27,7 @@ from lammps_heap.analysis.measure import (
     fit_profiles,
     precision,
     window_drift,
+    window_estimates,
 )
 from lammps_heap.analysis.report import format_report
 from lammps_heap.analysis.results import (
@@ -65,5 +66,6 @@ __all__ = [
     "read_profile_table",
     "stats",
     "window_drift",
+    "window_estimates",
     "write_analysis",
 ]

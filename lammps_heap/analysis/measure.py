@@ -562,6 +562,36 @@ def window_drift(
 PRECISION_QUANTITIES = ("phi0", "h")  # and the lambda of steady.target_reading
 
 
+def window_estimates(
+    run_dir: str | Path,
+    config: SimulationConfig,
+    window: tuple[int, int],
+    names: tuple[str, ...],
+    solid_fraction: str = SOLID_FRACTION,
+) -> dict[str, fits.Estimate | None]:
+    """The stated estimates (value, standard error) of the quantities ``names`` (keys of
+    QUANTITIES: phi0, h, lambda_below_h, ...) over the blocks in ``window`` of a run still
+    running, as the analysis states them: the larger of the fit's and the time-block
+    jackknife's error (None for a quantity whose fit fails)."""
+    run_dir = Path(run_dir)
+    chunks = read_ave_chunk(run_dir / raw.PROFILES)
+    dump = run_dir / raw.SNAPSHOTS
+    snapshots = read_snapshots(dump, *window) if dump.exists() else []
+    cell = cell_of(config)
+    try:
+        profiles = build_profiles(chunks, cell, window, snapshots)
+    except AnalysisError:
+        return dict.fromkeys(names)
+    column = phi_column_of(profiles.table, solid_fraction)
+    found = table_fits(profiles.table, column)
+    jack = block_jackknife(chunks, cell, window, snapshots, profiles.table, column)
+    out: dict[str, fits.Estimate | None] = {}
+    for name in names:
+        fit_name, param = QUANTITIES[name]
+        out[name] = stated_estimate(found[fit_name], param, jack.get(name, math.nan))
+    return out
+
+
 def precision(
     run_dir: str | Path,
     config: SimulationConfig,
@@ -571,23 +601,10 @@ def precision(
     """Relative standard errors of phi0, h and the lambda reading config.steady.
     target_reading over the blocks in ``window`` of a run still running (inf for a
     quantity whose fit fails): what the engine's steady.target_rel_error compares
-    against. The errors are those of the analysis: the larger of the fit's and the
-    time-block jackknife's."""
-    run_dir = Path(run_dir)
-    chunks = read_ave_chunk(run_dir / raw.PROFILES)
-    dump = run_dir / raw.SNAPSHOTS
-    snapshots = read_snapshots(dump, *window) if dump.exists() else []
-    cell = cell_of(config)
-    try:
-        profiles = build_profiles(chunks, cell, window, snapshots)
-    except AnalysisError:
-        return dict.fromkeys(PRECISION_QUANTITIES, math.inf)
-    column = phi_column_of(profiles.table, solid_fraction)
-    found = table_fits(profiles.table, column)
-    jack = block_jackknife(chunks, cell, window, snapshots, profiles.table, column)
-    out = {}
-    for name in (*PRECISION_QUANTITIES, config.steady.target_reading):
-        fit_name, param = QUANTITIES[name]
-        est = stated_estimate(found[fit_name], param, jack.get(name, math.nan))
-        out[name] = est.stderr / est.value if est is not None and est.value > 0 else math.inf
-    return out
+    against (:func:`window_estimates`)."""
+    names = (*PRECISION_QUANTITIES, config.steady.target_reading)
+    found = window_estimates(run_dir, config, window, names, solid_fraction)
+    return {
+        name: est.stderr / est.value if est is not None and est.value > 0 else math.inf
+        for name, est in found.items()
+    }

@@ -445,6 +445,18 @@ class SteadySettings:
     min_average_steps: the shortest averaging window when target_rel_error is on (a
         multiple of block_steps, at most average_steps); 0: min(500 000,
         protocol.average_steps).
+    creep_watch_steps: in ``detect`` mode, steps (a multiple of block_steps; 0: off) of the
+        windows over which the creep is watched: once the monitored series are steady,
+        the flow is steady only when target_reading over the two latest whole windows of
+        this length after the tilt agrees within creep_max_z combined stated errors, and
+        the averaging window then starts where that check passed (the windows that
+        decided are not averaged: no selection bias). Off by default: the series settle
+        in 5e5 steps, lambda_below_h only after about 3e6 on the ageing run, and there
+        its windows of 5e5 steps scatter 2-3 times their stated errors
+        (validation/REPORT.md, "Time: does lambda still drift?";
+        validation/results/ageing/creep_watch.csv).
+    creep_max_z: the largest |z| = |lambda_2 - lambda_1| / sqrt(e_1^2 + e_2^2) of two
+        successive creep windows that counts as settled.
     """
 
     mode: str = "detect"
@@ -456,6 +468,8 @@ class SteadySettings:
     target_rel_error: float = TARGET_REL_ERROR
     target_reading: str = "lambda_below_h"
     min_average_steps: int = 0
+    creep_watch_steps: int = 0
+    creep_max_z: float = 1.0
 
     def __post_init__(self) -> None:
         _require(
@@ -507,6 +521,12 @@ class SteadySettings:
         )
         if self.min_average_steps:
             _require_steps("steady.min_average_steps", self.min_average_steps)
+        _require(
+            self.creep_watch_steps >= 0, "steady.creep_watch_steps", self.creep_watch_steps,
+            "must be >= 0 (0: off)",
+        )  # fmt: skip
+        _require_steps("steady.creep_watch_steps", self.creep_watch_steps)
+        _require(self.creep_max_z > 0, "steady.creep_max_z", self.creep_max_z, "must be > 0")
 
 
 @dataclass(frozen=True)
@@ -578,6 +598,14 @@ class SimulationConfig:
                 st.min_average_steps,
                 f"must be a multiple of protocol.block_steps ({pr.block_steps}) and at most "
                 f"protocol.average_steps ({pr.average_steps}), the longest window",
+            )
+        if st.creep_watch_steps:
+            _require(
+                st.mode == "detect" and st.creep_watch_steps % pr.block_steps == 0,
+                "steady.creep_watch_steps",
+                st.creep_watch_steps,
+                f"must be 0 (off) or, with steady.mode = detect, a multiple of "
+                f"protocol.block_steps ({pr.block_steps})",
             )
         _require(
             st.max_transient_steps >= pr.transient_steps

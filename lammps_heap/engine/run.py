@@ -26,6 +26,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +37,13 @@ from lammps_heap.config import SimulationConfig
 from lammps_heap.deck import STAGES, deck_commands, environment, split_stages
 from lammps_heap.engine.bed import BedCoverage, bed_coverage
 from lammps_heap.engine.reporters import Reporter
-from lammps_heap.engine.steady import MONITORED, SteadyDetection, detect_steady
+from lammps_heap.engine.steady import (
+    MONITORED,
+    CreepCheck,
+    SteadyDetection,
+    creep_settled,
+    detect_steady,
+)
 from lammps_heap.errors import RunDirError, RunError
 from lammps_heap.rundir import Progress, RunSummary
 from lammps_heap.session import Lammps, is_lammps_error, lammps_error
@@ -131,6 +138,8 @@ class HeapRun:
         self.timings: dict[str, dict[str, float]] = {}
         self._last_check: int | None = None  # step of the last steady-state check
         self._next_precision_check: int | None = None  # step of the next precision check
+        self._creep_checked: int | None = None  # end of the last creep windows checked
+        self._creep_windows: dict[tuple[int, int], tuple[float, float] | None] = {}
 
     # ----------------------------------------------------------------- LAMMPS plumbing
     def _open_lammps(self, append_log: bool) -> None:
@@ -512,6 +521,9 @@ class HeapRun:
             length=self.config.geometry.length,
         )
         self.progress.steady = verdict.to_dict()
+        if verdict.status == "steady" and st.creep_watch_steps:
+            verdict = self._creep_verdict(verdict, step, tilt)
+            self.progress.steady = verdict.to_dict()
         if verdict.status == "not_yet":
             if step >= target:
                 self.progress.outcome = "not_steady"
@@ -521,6 +533,48 @@ class HeapRun:
         if verdict.status == "arrested":
             self.progress.outcome = "arrested"
         return True
+
+    def _creep_verdict(self, verdict: SteadyDetection, step: int, tilt: int) -> SteadyDetection:
+        """The series are steady; has the creep's lambda (steady.target_reading) also
+        stopped moving over the two latest whole windows of steady.creep_watch_steps steps
+        after the tilt? If so the averaging window starts here (after the windows that
+        decided); if not, ``not_yet``. Each window is analysed once, on rank 0; the
+        verdict is voted to every rank."""
+        st = self.config.steady
+        width = st.creep_watch_steps
+        end = tilt + (step - tilt) // width * width
+        if end - tilt < 2 * width:
+            wait = f"the creep is watched from step {tilt + 2 * width} on"
+            return replace(verdict, status="not_yet", start_step=None,
+                           reason=f"{verdict.reason}; {wait}")  # fmt: skip
+        if end == self._creep_checked:
+            wait = f"the creep was moving at step {end}"
+            return replace(verdict, status="not_yet", start_step=None,
+                           reason=f"{verdict.reason}; {wait}")  # fmt: skip
+        self._creep_checked = end
+        windows = ((end - 2 * width, end - width), (end - width, end))
+        check = CreepCheck(windows, (math.nan,) * 2, (math.nan,) * 2, math.nan, False)
+        if self.rank == 0:
+            earlier, later = (self._creep_reading(w) for w in windows)
+            check = creep_settled(windows, earlier, later, st.creep_max_z)
+            self._log(f"creep at step {step}: {check.describe(st.target_reading)}")
+        said = check.describe(st.target_reading)
+        if not self._any_rank_reached(check.settled):
+            return replace(verdict, status="not_yet", start_step=None, creep=check,
+                           reason=f"{verdict.reason}; the creep still moving: {said}")  # fmt: skip
+        start = max(verdict.start_step or step, step)
+        reason = f"{verdict.reason}; the creep settled: {said}"
+        return replace(verdict, start_step=start, reason=reason, creep=check)
+
+    def _creep_reading(self, window: tuple[int, int]) -> tuple[float, float] | None:
+        """steady.target_reading over one window: (value, stated error), or None."""
+        if window not in self._creep_windows:
+            from lammps_heap import analysis
+
+            name = self.config.steady.target_reading
+            found = analysis.window_estimates(self.run_dir, self.config, window, (name,))[name]
+            self._creep_windows[window] = None if found is None else (found.value, found.stderr)
+        return self._creep_windows[window]
 
     def _record_verdict(self, verdict: SteadyDetection) -> None:
         pr = self.config.protocol

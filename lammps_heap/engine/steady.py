@@ -9,6 +9,11 @@ samples N_eff = (T - t0)/g after it. The flow is steady when every series has at
 ``min_effective_samples`` of them and no drift after t0 (the means of the two halves agree
 within ``MAX_DRIFT_Z`` standard errors; a short decaying series can look stationary to
 detect_equilibration alone); the averaging window starts at the latest t0.
+
+These series settle long before the creep's decay length does (the ageing run,
+validation/REPORT.md "Time: does lambda still drift?"): with ``steady.creep_watch_steps`` on,
+the flow is steady only once the lambda reading has also stopped moving, two successive
+windows of the creep agreeing within their errors (:func:`creep_settled`).
 """
 
 from __future__ import annotations
@@ -67,6 +72,36 @@ def equilibration(name: str, values: np.ndarray) -> SeriesEquilibration:
 
 
 @dataclass(frozen=True)
+class CreepCheck:
+    """:func:`creep_settled` on the lambda reading over the two latest windows of
+    ``steady.creep_watch_steps`` steps after the tilt: their values and stated errors (d), the
+    z of their difference and the verdict."""
+
+    windows: tuple[tuple[int, int], tuple[int, int]]
+    values: tuple[float, float]
+    stderrs: tuple[float, float]
+    z: float
+    settled: bool
+
+    def to_dict(self) -> dict:
+        return {
+            "windows": [list(w) for w in self.windows],
+            "values": list(self.values),
+            "stderrs": list(self.stderrs),
+            "z": self.z,
+            "settled": self.settled,
+        }
+
+    def describe(self, reading: str) -> str:
+        (a, b), (ea, eb) = self.values, self.stderrs
+        verdict = "settled" if self.settled else "still moving"
+        return (
+            f"{reading} {a:.3g} +- {ea:.2g} then {b:.3g} +- {eb:.2g} d over steps "
+            f"{self.windows[0][0]}-{self.windows[1][1]}: z = {self.z:+.2f}, {verdict}"
+        )
+
+
+@dataclass(frozen=True)
 class SteadyDetection:
     """What :func:`detect_steady` found in a flow's time series: the verdict and each
     series' equilibration (written as steady.json and summary.json's ``steady``).
@@ -82,15 +117,19 @@ class SteadyDetection:
     rms_speed: float
     reason: str
     series: tuple[SeriesEquilibration, ...] = field(default_factory=tuple)
+    creep: CreepCheck | None = None  # with steady.creep_watch_steps on
 
     def to_dict(self) -> dict:
-        return {
+        out: dict[str, object] = {
             "status": self.status,
             "start_step": self.start_step,
             "rms_speed": self.rms_speed,
             "reason": self.reason,
             "series": [s.__dict__ for s in self.series],
         }
+        if self.creep is not None:
+            out["creep"] = self.creep.to_dict()
+        return out
 
 
 def detect_steady(
@@ -162,3 +201,22 @@ def detect_steady(
         + f"; rms speed {rms:.3g} sqrt(gd)"
     )
     return SteadyDetection("steady", start_step, rms, reason, results)
+
+
+def creep_settled(
+    windows: tuple[tuple[int, int], tuple[int, int]],
+    earlier: tuple[float, float] | None,
+    later: tuple[float, float] | None,
+    max_z: float,
+) -> CreepCheck:
+    """Has the creep stopped ageing? z = (lambda_2 - lambda_1) / sqrt(e_1^2 + e_2^2) of
+    the lambda reading over two successive windows, each (value, stated error); settled
+    when |z| <= ``max_z``. A window whose fit failed (None) is not settled."""
+    if earlier is None or later is None:
+        nan = (math.nan, math.nan)
+        return CreepCheck(windows, nan, nan, math.nan, False)
+    (a, ea), (b, eb) = earlier, later
+    spread = math.hypot(ea, eb)
+    z = (b - a) / spread if spread > 0 else (0.0 if a == b else math.inf)
+    settled = math.isfinite(z) and abs(z) <= max_z
+    return CreepCheck(windows, (a, b), (ea, eb), z, settled)
