@@ -252,6 +252,12 @@ def test_interrupt_then_resume_gives_a_straight_runs_statistics(straight, tmp_pa
     # three of them between the checkpoint and step 3e5).
     for name in ("restart.a.lmp", "restart.b.lmp"):
         assert (out / name).stat().st_mtime > resumed, name
+    # Every stage's timing counts its steps once, the measure stage's (stopped midway) too:
+    # what the processes before the checkpoint ran comes with it.
+    stages = summary["timings"]["stages"]
+    assert {k: t["steps"] for k, t in stages.items()} == {
+        k: t["steps"] for k, t in ref["timings"]["stages"].items()
+    }
 
 
 def test_lammps_failure_is_reported_with_lammps_message(tmp_path):

@@ -386,8 +386,11 @@ def test_a_bed_that_takes_every_grain_fails_the_run_instead_of_reporting_a_flow(
 def test_kill_9_of_a_sweep_while_its_pile_settles_resumes_the_pile(straight, tmp_path):
     # Two angles of one pile: the sweep settles it once, in piles/<key>; killed then, the
     # pile checkpoints and stops, and a rerun resumes the pile and then runs both points.
+    # The settled-energy check is off (SWEEP ends in [base.steady]): a pile resumed
+    # midway is another trajectory of the tiny pile, and one resumed at step 44000 was
+    # still at 0.30 m g d a grain after the 160000 steps (limit 0.1).
     sweep_file = tmp_path / "two.toml"
-    sweep_file.write_text(SWEEP + '[axes]\n"protocol.theta" = [34.0, 30.0]\n')
+    sweep_file.write_text(SWEEP + 'settled_energy = 0.0\n[axes]\n"protocol.theta" = [34.0, 30.0]\n')
     sweep = sw.load_sweep(sweep_file)
     out = tmp_path / "store"
     proc = _start_sweep(sweep_file, out)

@@ -138,6 +138,10 @@ class HeapRun:
         self.timings: dict[str, dict[str, float]] = {}
         self._last_check: int | None = None  # step of the last steady-state check
         self._next_precision_check: int | None = None  # step of the next precision check
+        # (monotonic s, cpu s, step) where this process began the current stage, and the
+        # stage's clock that the checkpoint it resumed from carried
+        self._stage_origin: tuple[float, float, int] | None = None
+        self._stage_carried: dict[str, float] = {}
         self._creep_checked: int | None = None  # end of the last creep windows checked
         self._creep_windows: dict[tuple[int, int], tuple[float, float] | None] = {}
 
@@ -200,6 +204,9 @@ class HeapRun:
         and commits it (:func:`rundir.commit_checkpoint`: renamed, its record, the newest
         two kept)."""
         step = self.progress.step
+        if self._stage_origin is not None and not self.progress.stage_done:
+            self.progress.stage_clock = self._stage_clock()
+        self.progress.stage_timings = dict(self.timings)
         self._command(self.templates.checkpoint(step))
         self._write(rundir.MONITOR, rundir.monitor_text(self.monitor))
         if self.rank == 0:
@@ -353,10 +360,14 @@ class HeapRun:
         names = list(stages)
         self.progress = checkpoint.progress
         current = names.index(self.progress.stage)
-        # the stages an earlier process ran to their end keep their timings
+        # the stages earlier processes ran to their end keep their timings: the checkpoint
+        # carries them (one written before 2026-12-17 does not: the last summary.json's)
         done = names[: current + (1 if self.progress.stage_done else 0)]
-        earlier = (rundir.read_json(self.run_dir / rundir.SUMMARY) or {}).get("timings") or {}
-        self.timings = {k: v for k, v in (earlier.get("stages") or {}).items() if k in done}
+        earlier = self.progress.stage_timings
+        if earlier is None:
+            summary = rundir.read_json(self.run_dir / rundir.SUMMARY) or {}
+            earlier = (summary.get("timings") or {}).get("stages") or {}
+        self.timings = {k: v for k, v in earlier.items() if k in done}
         self.monitor, dropped = rundir.read_monitor(
             self.run_dir / rundir.MONITOR, self.progress.step
         )
@@ -377,10 +388,26 @@ class HeapRun:
         self._log(f"resumed at step {self.progress.step} in stage {self.progress.stage}")
         return current
 
+    def _stage_clock(self) -> dict[str, float]:
+        """The current stage's wall and cpu seconds and steps so far: this process's since
+        it began the stage, plus what the checkpoint it resumed from carried."""
+        assert self._stage_origin is not None
+        t0, cpu0, step0 = self._stage_origin
+        carried = self._stage_carried
+        return {
+            "wall_time_s": carried.get("wall_time_s", 0.0) + time.monotonic() - t0,
+            "cpu_time_s": carried.get("cpu_time_s", 0.0) + time.process_time() - cpu0,
+            "steps": carried.get("steps", 0) + self.progress.step - step0,
+        }
+
     def _run_stage(self, name: str, text: str, replayed: bool) -> str | None:
         """Execute one stage; a ``run N`` line becomes a chunked run. Returns
         ``"interrupted"`` when stopped, else None."""
+        if not replayed or self.progress.stage_done:
+            self.progress.stage_clock = None  # (a stage resumed midway keeps its clock)
         t0, cpu0, step0 = time.monotonic(), time.process_time(), self.progress.step
+        self._stage_origin = (t0, cpu0, step0)
+        self._stage_carried = dict(self.progress.stage_clock or {})
         for command in deck_commands(text):
             length = _run_length(command)
             if length is None:
@@ -396,6 +423,12 @@ class HeapRun:
         if before:  # a resume at this stage's end: its timing is an earlier process's
             elapsed, cpu = elapsed + before["wall_time_s"], cpu + before.get("cpu_time_s", 0.0)
             steps += int(before["steps"])
+        elif self._stage_carried:  # resumed midway: the earlier processes' part
+            carried = self._stage_carried
+            elapsed += carried.get("wall_time_s", 0.0)
+            cpu += carried.get("cpu_time_s", 0.0)
+            steps += int(carried.get("steps", 0))
+        self.progress.stage_clock, self._stage_carried = None, {}
         self.timings[name] = {
             "wall_time_s": elapsed,
             "cpu_time_s": cpu,

@@ -106,6 +106,10 @@ class Progress:
     steady: dict[str, Any] | None = None
     outcome: str | None = None  # arrested / not_steady, decided in the flow stage
     bed: dict[str, Any] | None = None
+    # the current stage's wall and cpu seconds and steps up to this checkpoint, over every
+    # process that ran it: a stage resumed midway keeps its earlier processes' cost
+    stage_clock: dict[str, float] | None = None
+    stage_timings: dict[str, Any] | None = None  # of the stages finished by this checkpoint
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -118,7 +122,8 @@ class Progress:
             "tilt_step": (int, type(None)), "window_start": (int, type(None)),
             "window_end": (int, type(None)),
             "steady": (dict, type(None)), "outcome": (str, type(None)),
-            "bed": (dict, type(None)),
+            "bed": (dict, type(None)), "stage_clock": (dict, type(None)),
+            "stage_timings": (dict, type(None)),
         }  # fmt: skip
         values: dict[str, Any] = {}
         for f in fields(cls):
