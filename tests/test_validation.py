@@ -215,7 +215,10 @@ def _agree_replica(name: str, rerun: dict, committed: dict) -> None:
 def _new_seed(store: str, theta: float, tmp_path: Path) -> tuple[dict, dict]:
     point = _committed(store, theta)
     committed = json.loads((point / "analysis.json").read_text())
-    independent = {"steady.settled_energy": 0.0, "protocol.seed": NEW_SEED}
+    # the committed protocol: the whole window (a config.toml written before the
+    # precision stop existed would get its 5 % default, and stop at 5e5 steps)
+    independent = {"steady.settled_energy": 0.0, "steady.target_rel_error": 0.0,
+                   "protocol.seed": NEW_SEED}  # fmt: skip
     config = load_config(point / "config.toml", independent)
     assert config.protocol.seed != committed_seed(point)
     # one rank, as the committed points ran: the checks leave the other core to the runs
