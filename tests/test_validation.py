@@ -18,6 +18,10 @@ import lammps_heap as lh
 from lammps_heap.analysis import analyze_run_dir
 from lammps_heap.config import load_config
 
+# Every test here runs LAMMPS (tests/conftest.py fails an unmarked test that does, after
+# its own assertions: the new-seed checks of 2026-12-17 at 40 and 64 degrees failed so).
+pytestmark = pytest.mark.lammps
+
 CONFIG = Path(__file__).parents[1] / "validation" / "reference-34deg.toml"
 RECORDED = (
     Path(__file__).parents[1] / "validation" / "results" / "reference-34deg" / "analysis.json"
