@@ -1,6 +1,6 @@
 """Run (or re-analyse) the reference point and record its results in validation/results.
 
-    python validation/reference_point.py [--run-dir DIR] [--skip-run]
+    python validation/reference_point.py [--run-dir DIR] [--skip-run] [--out RESULTS]
 
 Runs validation/reference-34deg.toml into DIR through the Python API (unless --skip-run),
 analyses it, packs its raw data (every profile block and the window's snapshots, xz:
@@ -45,8 +45,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--run-dir", default=str(HERE.parent / "runs" / "reference-34deg"))
     parser.add_argument("--skip-run", action="store_true")
+    parser.add_argument("--out", type=Path, default=RESULTS,
+                        help="where to record it (default: results/reference-34deg)")  # fmt: skip
     args = parser.parse_args()
-    run_dir = Path(args.run_dir)
+    run_dir, results = Path(args.run_dir), args.out
     if not args.skip_run:
         try:
             summary = lh.run_point(lh.load_config(CONFIG), run_dir)
@@ -54,18 +56,18 @@ def main() -> int:
         except lh.LammpsHeapError as exc:  # e.g. DIR holds a run: analyse what is there
             print(f"not run: {exc}", file=sys.stderr)
     analysis = lh.analyze(run_dir)  # writes analysis.json and profiles.csv
-    RESULTS.mkdir(parents=True, exist_ok=True)
+    results.mkdir(parents=True, exist_ok=True)
     summary = lh.RunSummary.load(run_dir)
     window = summary.steps.averaging_window if summary.steps is not None else None
     if (run_dir / raw.PROFILES).exists() and window is not None:
         raw.pack(run_dir, window)
-        shutil.rmtree(RESULTS / raw.RAW_DIR, ignore_errors=True)
-        shutil.copytree(run_dir / raw.RAW_DIR, RESULTS / raw.RAW_DIR)
+        shutil.rmtree(results / raw.RAW_DIR, ignore_errors=True)
+        shutil.copytree(run_dir / raw.RAW_DIR, results / raw.RAW_DIR)
     for name in KEEP:
         if (run_dir / name).exists():
-            shutil.copy2(run_dir / name, RESULTS / name)
-    figure(analysis, RESULTS / "profiles.png")
-    print(f"recorded in {RESULTS}")
+            shutil.copy2(run_dir / name, results / name)
+    figure(analysis, results / "profiles.png")
+    print(f"recorded in {results}")
     return 0
 
 
