@@ -455,7 +455,7 @@ class SteadySettings:
         its windows of 5e5 steps scatter 2-3 times their stated errors
         (validation/REPORT.md, "Time: does lambda still drift?";
         validation/results/ageing/creep_watch.csv).
-    creep_max_z: the largest |z| = |lambda_2 - lambda_1| / sqrt(e_1^2 + e_2^2) of two
+    creep_max_z: the largest abs(z), z = (lambda_2 - lambda_1) / sqrt(e_1^2 + e_2^2), of two
         successive creep windows that counts as settled.
     """
 

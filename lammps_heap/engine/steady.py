@@ -211,7 +211,7 @@ def creep_settled(
 ) -> CreepCheck:
     """Has the creep stopped ageing? z = (lambda_2 - lambda_1) / sqrt(e_1^2 + e_2^2) of
     the lambda reading over two successive windows, each (value, stated error); settled
-    when |z| <= ``max_z``. A window whose fit failed (None) is not settled."""
+    when abs(z) <= ``max_z``. A window whose fit failed (None) is not settled."""
     if earlier is None or later is None:
         nan = (math.nan, math.nan)
         return CreepCheck(windows, nan, nan, math.nan, False)
