@@ -403,10 +403,9 @@ class HeapRun:
     def _run_stage(self, name: str, text: str, replayed: bool) -> str | None:
         """Execute one stage; a ``run N`` line becomes a chunked run. Returns
         ``"interrupted"`` when stopped, else None."""
-        if not replayed or self.progress.stage_done:
-            self.progress.stage_clock = None  # (a stage resumed midway keeps its clock)
-        t0, cpu0, step0 = time.monotonic(), time.process_time(), self.progress.step
-        self._stage_origin = (t0, cpu0, step0)
+        # a stage resumed midway goes on with the clock its checkpoint carried (only a
+        # checkpoint inside a stage carries one)
+        self._stage_origin = (time.monotonic(), time.process_time(), self.progress.step)
         self._stage_carried = dict(self.progress.stage_clock or {})
         for command in deck_commands(text):
             length = _run_length(command)
@@ -416,18 +415,12 @@ class HeapRun:
                 continue
             if self._chunked_run(name, length) == "interrupted":
                 return "interrupted"
-        elapsed = time.monotonic() - t0
-        steps = self.progress.step - step0
-        cpu = time.process_time() - cpu0  # every thread of this process
+        clock = self._stage_clock()  # cpu: every thread of this process
+        elapsed, cpu, steps = clock["wall_time_s"], clock["cpu_time_s"], int(clock["steps"])
         before = self.timings.get(name) if replayed else None
         if before:  # a resume at this stage's end: its timing is an earlier process's
             elapsed, cpu = elapsed + before["wall_time_s"], cpu + before.get("cpu_time_s", 0.0)
             steps += int(before["steps"])
-        elif self._stage_carried:  # resumed midway: the earlier processes' part
-            carried = self._stage_carried
-            elapsed += carried.get("wall_time_s", 0.0)
-            cpu += carried.get("cpu_time_s", 0.0)
-            steps += int(carried.get("steps", 0))
         self.progress.stage_clock, self._stage_carried = None, {}
         self.timings[name] = {
             "wall_time_s": elapsed,
@@ -576,14 +569,15 @@ class HeapRun:
         st = self.config.steady
         width = st.creep_watch_steps
         end = tilt + (step - tilt) // width * width
+
+        def waiting(why: str, check: CreepCheck | None = None) -> SteadyDetection:
+            return replace(verdict, status="not_yet", start_step=None, creep=check,
+                           reason=f"{verdict.reason}; {why}")  # fmt: skip
+
         if end - tilt < 2 * width:
-            wait = f"the creep is watched from step {tilt + 2 * width} on"
-            return replace(verdict, status="not_yet", start_step=None,
-                           reason=f"{verdict.reason}; {wait}")  # fmt: skip
+            return waiting(f"the creep is watched from step {tilt + 2 * width} on")
         if end == self._creep_checked:
-            wait = f"the creep was moving at step {end}"
-            return replace(verdict, status="not_yet", start_step=None,
-                           reason=f"{verdict.reason}; {wait}")  # fmt: skip
+            return waiting(f"the creep was moving at step {end}")
         self._creep_checked = end
         windows = ((end - 2 * width, end - width), (end - width, end))
         check = CreepCheck(windows, (math.nan,) * 2, (math.nan,) * 2, math.nan, False)
@@ -593,11 +587,10 @@ class HeapRun:
             self._log(f"creep at step {step}: {check.describe(st.target_reading)}")
         said = check.describe(st.target_reading)
         if not self._any_rank_reached(check.settled):
-            return replace(verdict, status="not_yet", start_step=None, creep=check,
-                           reason=f"{verdict.reason}; the creep still moving: {said}")  # fmt: skip
-        start = max(verdict.start_step or step, step)
+            return waiting(f"the creep still moving: {said}", check)
+        # the series' start is never after this look (it is at least the minimum transient)
         reason = f"{verdict.reason}; the creep settled: {said}"
-        return replace(verdict, start_step=start, reason=reason, creep=check)
+        return replace(verdict, start_step=step, reason=reason, creep=check)
 
     def _creep_reading(self, window: tuple[int, int]) -> tuple[float, float] | None:
         """steady.target_reading over one window: (value, stated error), or None."""
