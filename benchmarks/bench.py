@@ -313,6 +313,49 @@ def bench_wrapper(steps: int) -> dict:
 
 
 # ------------------------------------------------------------------ analysis
+def bench_estimators(run_dir: Path, repeats: int) -> dict:
+    """analyze_run_dir of a copy of ``run_dir`` with the statistical inefficiencies of
+    mean_and_error computed at once (the package's) and with pymbar one series at a time
+    (before 2026-12-17), interleaved; the two give the same analysis bit for bit."""
+    import shutil
+    import tempfile
+
+    import numpy as np
+
+    from lammps_heap import analysis
+    from lammps_heap.analysis import stats
+
+    vectorised = stats.statistical_inefficiencies
+
+    def one_by_one(samples: np.ndarray) -> np.ndarray:
+        samples = np.asarray(samples, dtype=float)
+        return np.array([stats.statistical_inefficiency(samples[:, j])
+                         for j in range(samples.shape[1])])  # fmt: skip
+
+    times: dict[str, list[float]] = {"pymbar one by one": [], "at once": []}
+    found = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        copy = Path(tmp) / "run"
+        shutil.copytree(run_dir, copy, ignore=shutil.ignore_patterns("*.restart", "run.lock"))
+        analysis.analyze_run_dir(copy)  # warm: imports, file cache
+        for _ in range(repeats):
+            for name, estimator in (("pymbar one by one", one_by_one), ("at once", vectorised)):
+                stats.statistical_inefficiencies = estimator
+                t0 = time.perf_counter()
+                found[name] = json.dumps(
+                    analysis.analyze_run_dir(copy).to_dict(), sort_keys=True, default=str
+                )  # NaN == NaN here
+                times[name].append(time.perf_counter() - t0)
+        stats.statistical_inefficiencies = vectorised
+    ratio = float(np.median(times["pymbar one by one"]) / np.median(times["at once"]))
+    for name, values in times.items():
+        print(f"{name}: " + ", ".join(f"{v:.2f}" for v in values) + " s")
+    print(f"ratio (medians): {ratio:.2f}; the same analysis: "
+          f"{found['pymbar one by one'] == found['at once']}")  # fmt: skip
+    return {"run_dir": str(run_dir), "times_s": times, "ratio": ratio,
+            "same_result": found["pymbar one by one"] == found["at once"]}  # fmt: skip
+
+
 def bench_analysis() -> dict:
     """Reading and fitting one run directory; reading its snapshots per frame and grain."""
     from lammps_heap import analysis
@@ -770,6 +813,9 @@ def main(argv: list[str] | None = None) -> int:
     w = sub.add_parser("wrapper")
     w.add_argument("--steps", type=int, default=200000)
     sub.add_parser("analysis")
+    es = sub.add_parser("estimators")
+    es.add_argument("run_dir", type=Path)
+    es.add_argument("--repeats", type=int, default=3)
     c = sub.add_parser("coarse-grain")
     c.add_argument("--run-dir", type=Path, default=None)
     c.add_argument("--width", type=float, default=0.5)
@@ -815,6 +861,8 @@ def main(argv: list[str] | None = None) -> int:
         save("wrapper", bench_wrapper(args.steps))
     elif args.what == "analysis":
         save("analysis", bench_analysis())
+    elif args.what == "estimators":
+        save(f"estimators-{args.run_dir.name}", bench_estimators(args.run_dir, args.repeats))
     elif args.what == "coarse-grain":
         save("coarse-grain", bench_coarse_grain(args.run_dir, args.width))
     elif args.what == "pile":

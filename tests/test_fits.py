@@ -123,6 +123,31 @@ def test_error_bars_of_a_correlated_series_match_the_known_answer():
     assert np.median(samples.std(axis=0, ddof=1) / np.sqrt(n)) < exact / 2.5
 
 
+def test_statistical_inefficiencies_are_pymbars_bit_for_bit():
+    # The vectorised estimator of mean_and_error against pymbar's, one series at a time:
+    # white, random-walk and oscillating series of every length from 2 to 60, at scales
+    # from 1e-8 to 1e4, with constant columns and NaNs (g = 1 by the wrapper's rules).
+    from lammps_heap.analysis.stats import statistical_inefficiencies, statistical_inefficiency
+
+    rng = np.random.default_rng(7)
+    checked = 0
+    for trial in range(240):
+        n, m = int(rng.integers(2, 61)), int(rng.integers(1, 30))
+        x = rng.normal(size=(n, m))
+        if trial % 4 == 1:
+            x = x.cumsum(axis=0)
+        elif trial % 4 == 2:
+            x = np.sin(np.arange(n)[:, None] * rng.uniform(0.05, 1.0, m)) + 0.1 * x
+        elif trial % 4 == 3:
+            x[:, ::3] = 1.5
+            x[0, 1::5] = np.nan
+        x *= 10 ** rng.uniform(-8, 4)
+        one_by_one = np.array([statistical_inefficiency(x[:, j]) for j in range(m)])
+        np.testing.assert_array_equal(statistical_inefficiencies(x), one_by_one)
+        checked += int(np.sum(one_by_one > 1))
+    assert checked > 1000  # most series are correlated: the sum over lags is exercised
+
+
 # ------------------------------------------------------------------ cannot fit
 def test_flat_profile_cannot_be_fitted():
     y = np.arange(0.25, 30, 0.5)

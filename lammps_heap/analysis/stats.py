@@ -48,6 +48,38 @@ def statistical_inefficiency(series: np.ndarray) -> float:
         return 1.0
 
 
+MINTIME = 3  # pymbar's: C(t) <= 0 ends the sum only after t = 3
+
+
+def statistical_inefficiencies(samples: np.ndarray) -> np.ndarray:
+    """g of every column of ``samples`` (n_samples x n_series) at once, the same number
+    as :func:`statistical_inefficiency` of each column, bit for bit: pymbar's estimator
+    g = 1 + 2 sum_t C(t) (1 - t/N), summed while C(t) > 0 or t <= 3 (Chodera 2016), with
+    its own arithmetic, each column laid out contiguously so that numpy sums it as it
+    sums pymbar's one series (tests/test_fits.py holds it to pymbar). A profile has one
+    series per bin and quantity, tens of thousands in an analysis of the paper's pile."""
+    data = np.ascontiguousarray(np.asarray(samples, dtype=float).T)  # one series a row
+    n_series, n = data.shape
+    g = np.ones(n_series)
+    if n < 4:
+        return g
+    good = np.all(np.isfinite(data), axis=1) & (np.ptp(data, axis=1) > 0)
+    rows = data[good]
+    delta = rows - rows.mean(axis=1)[:, None]
+    sigma2 = (delta * delta).mean(axis=1)
+    live = sigma2 != 0
+    acc = np.ones(len(rows))
+    for t in range(1, n - 1):
+        if not live.any():
+            break
+        lag = delta[:, : n - t] * delta[:, t:]
+        c = np.sum(lag + lag, axis=1) / (2.0 * float(n - t) * sigma2)
+        live &= ~((c <= 0.0) & (t > MINTIME))
+        acc = np.where(live, acc + 2.0 * c * (1.0 - float(t) / float(n)) * 1.0, acc)
+    g[good] = np.maximum(1.0, acc)
+    return g
+
+
 def mean_and_error(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Column means of ``samples`` (n_blocks x n_bins) and their standard errors
     sqrt(g s^2 / n), g the statistical inefficiency of each column's block series."""
@@ -57,8 +89,7 @@ def mean_and_error(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if n < 2:
         return mean, np.full_like(mean, np.nan)
     var = samples.var(axis=0, ddof=1)
-    g = np.array([statistical_inefficiency(samples[:, j]) for j in range(samples.shape[1])])
-    return mean, np.sqrt(g * var / n)
+    return mean, np.sqrt(statistical_inefficiencies(samples) * var / n)
 
 
 def jackknife_error(estimates: Sequence[float]) -> float:
