@@ -2,7 +2,7 @@
 from the tilt on.
 
     python validation/ageing.py [RUN_DIR] [--window 500000] [--out validation/results/ageing]
-                                [--protocols]
+                                [--protocols] [--scatter] [--only-extras]
 
 RUN_DIR: a run directory with its profile blocks and snapshots, live or archived in raw/
 (default: the point of validation/store/ageing). Every window of --window steps from the
@@ -15,7 +15,11 @@ lambda = a + b ln(t) and a power law lambda = c t^p (ageing_fits.csv, weighted, 
 package's error rule), against a constant (chi2/dof of each). --protocols: each
 (transient, window) of TRANSIENTS x WIDTHS measured on the same trajectory, its steps
 against the committed protocol's and its distance from the late value
-(ageing_protocols.csv): what a shorter protocol would have reported.
+(ageing_protocols.csv): what a shorter protocol would have reported. --scatter: the
+trajectory after lambda's own transient cut into non-overlapping windows of 5e5 to 2.5e6
+steps, the SD between the windows of each width against their stated errors
+(ageing_scatter.csv): the honest error of a window of that length. --only-extras: only
+--protocols and --scatter.
 """
 
 from __future__ import annotations
@@ -155,6 +159,38 @@ def protocols(run_dir: Path, late_from: int = 5_000_000) -> pd.DataFrame:
     return table
 
 
+# Windows for the scatter between windows: from the end of lambda's own transient (the
+# first 5e5 steps read 8.1 d against about 6 after) to the end of the run.
+SCATTER_WIDTHS = (500_000, 1_000_000, 1_500_000, 2_500_000)
+SCATTER_FROM = 500_000
+
+
+def scatter(run_dir: Path, widths: tuple[int, ...] = SCATTER_WIDTHS,
+            start: int = SCATTER_FROM) -> tuple[pd.DataFrame, pd.DataFrame]:  # fmt: skip
+    """The honest error of a window of each width: the trajectory from tilt + ``start`` cut
+    into non-overlapping windows of that width, each analysed as an averaging window. Per
+    width and quantity: how many windows, their mean, the SD between them and their mean
+    stated error, and the ratio of the two (1 where the stated errors are honest; above 1
+    where something slower than the windows, a fluctuation or a drift, moves them).
+    Returns (the summary, every window's row)."""
+    rows, summary = [], []
+    with Trajectory(run_dir) as run:
+        for width in widths:
+            got = pd.DataFrame([{"width": width, **run.measure(lo, lo + width)}
+                                for lo in range(run.tilt + start, run.last - width + 1,
+                                                width)])  # fmt: skip
+            rows.append(got)
+            for q in COLUMNS:
+                good = got[np.isfinite(got[q])]
+                sd = float(good[q].std(ddof=1)) if len(good) > 1 else math.nan
+                stated = float(good[f"{q}_err"].mean()) if len(good) else math.nan
+                summary.append({"width": width, "quantity": q, "n_windows": len(good),
+                                "mean": float(good[q].mean()), "sd_between_windows": sd,
+                                "mean_stated_error": stated,
+                                "ratio": sd / stated if stated > 0 else math.nan})  # fmt: skip
+    return pd.DataFrame(summary), pd.concat(rows, ignore_index=True)
+
+
 def time_fits(table: pd.DataFrame) -> pd.DataFrame:
     """lambda(t) of each reading against a constant, a logarithm a + b ln t and a power
     law c t^p (a line in ln lambda against ln t), weighted by the windows' errors under
@@ -219,20 +255,35 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--protocols", action="store_true",
                         help="also compare shorter protocols with the committed one: "
                         "ageing_protocols.csv")  # fmt: skip
+    parser.add_argument("--scatter", action="store_true",
+                        help="also the scatter between non-overlapping windows of each "
+                        "width against their stated errors: ageing_scatter.csv")  # fmt: skip
+    parser.add_argument(
+        "--only-extras",
+        action="store_true",
+        help="skip the windows of --window (ageing.csv kept as it is)",
+    )
     args = parser.parse_args(argv)
     run_dir = args.run_dir or ageing_point()
     if run_dir is None:
         print("no ageing point in validation/store/ageing: run its sweep", file=sys.stderr)
         return 2
-    table = windows(run_dir, args.window)
     args.out.mkdir(parents=True, exist_ok=True)
-    table.to_csv(args.out / "ageing.csv", index=False, float_format="%.6g")
-    forms = time_fits(table)
-    forms.to_csv(args.out / "ageing_fits.csv", index=False, float_format="%.5g")
-    figure(table, args.out)
-    with pd.option_context("display.width", 200, "display.max_columns", 20):
-        print(table[["t", "h", "h_velocity", "flow_rate", *READINGS]].to_string(index=False))
-        print(forms.to_string(index=False))
+    if not args.only_extras:
+        table = windows(run_dir, args.window)
+        table.to_csv(args.out / "ageing.csv", index=False, float_format="%.6g")
+        forms = time_fits(table)
+        forms.to_csv(args.out / "ageing_fits.csv", index=False, float_format="%.5g")
+        figure(table, args.out)
+        with pd.option_context("display.width", 200, "display.max_columns", 20):
+            print(table[["t", "h", "h_velocity", "flow_rate", *READINGS]].to_string(index=False))
+            print(forms.to_string(index=False))
+    if args.scatter:
+        summary, every = scatter(run_dir)
+        summary.to_csv(args.out / "ageing_scatter.csv", index=False, float_format="%.5g")
+        every.to_csv(args.out / "ageing_scatter_windows.csv", index=False, float_format="%.6g")
+        with pd.option_context("display.width", 200, "display.max_columns", 20):
+            print(summary.to_string(index=False))
     if args.protocols:
         table = protocols(run_dir)
         table.to_csv(args.out / "ageing_protocols.csv", index=False, float_format="%.6g")
