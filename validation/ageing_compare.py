@@ -11,7 +11,10 @@ windows, their mean stated error, and the drift from the early to the late epoch
 error (SD / sqrt(windows) of each epoch, combined). Then the same over the trajectories
 together: the mean drift, and its error from the spread between trajectories when there
 are several. Writes ageing_compare.csv and ageing_compare.png/.pdf (each trajectory's
-lambda_below_h and h against time, and their window-by-window mean).
+lambda_below_h and h against time, and their window-by-window mean); where the
+trajectories have their windows of several widths (validation/ageing.py --scatter),
+ageing_compare_scatter.csv: the SD between windows of each width, pooled, against their
+stated errors.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ DEFAULT = (HERE / "results" / "ageing", HERE / "results" / "ageing-seed2")
 # the committed protocol's span (0.5e6-5e6 steps), and the late half (5e6-1e7 steps).
 EPOCHS = {"first": (0.0, 35.0), "early": (35.0, 350.0), "late": (350.0, 700.0)}
 QUANTITIES = ("lambda_below_h", "h")
+SCATTER = "ageing_scatter_windows.csv"  # validation/ageing.py --scatter
 
 
 def trajectory_label(results_dir: Path) -> str:
@@ -87,6 +91,35 @@ def pooled_rows(rows: list[dict]) -> list[dict]:
     return out
 
 
+def scatter_rows(windows: dict[str, pd.DataFrame]) -> list[dict]:
+    """The honest error of a window of each width, pooled over the trajectories (each
+    one's ageing_scatter_windows.csv, validation/ageing.py --scatter): the SD of the
+    windows about their own trajectory's mean, pooled with n - k degrees of freedom, the
+    mean stated error, their ratio, and the SD over all windows about the common mean
+    (which adds the difference between the trajectories)."""
+    rows = []
+    joined = pd.concat([w.assign(trajectory=label) for label, w in windows.items()])
+    for (width, q), group in joined.groupby(["width", "quantity"]):
+        group = group[np.isfinite(group["value"])]
+        dev = group["value"] - group.groupby("trajectory")["value"].transform("mean")
+        dof = len(group) - group["trajectory"].nunique()
+        pooled = float(np.sqrt((dev**2).sum() / dof)) if dof > 0 else math.nan
+        stated = float(group["stated"].mean())
+        rows.append({"width": width, "quantity": q, "n_windows": len(group),
+                     "n_trajectories": group["trajectory"].nunique(), "mean": group["value"].mean(),
+                     "sd_within_pooled": pooled, "sd_all": float(group["value"].std(ddof=1)),
+                     "mean_stated_error": stated,
+                     "ratio_within": pooled / stated if stated > 0 else math.nan})  # fmt: skip
+    return rows
+
+
+def long_windows(table: pd.DataFrame) -> pd.DataFrame:
+    """ageing_scatter_windows.csv as (width, quantity, value, stated) rows."""
+    rows = [{"width": row["width"], "quantity": q, "value": row[q], "stated": row[f"{q}_err"]}
+            for _, row in table.iterrows() for q in QUANTITIES]  # fmt: skip
+    return pd.DataFrame(rows)
+
+
 def figure(tables: dict[str, pd.DataFrame], out: Path) -> None:
     fig = Figure(figsize=(11, 4.5), layout="constrained")
     FigureCanvasAgg(fig)
@@ -123,6 +156,14 @@ def main(argv: list[str] | None = None) -> int:
     result = pd.DataFrame(rows)
     args.out.mkdir(parents=True, exist_ok=True)
     result.to_csv(args.out / "ageing_compare.csv", index=False, float_format="%.5g")
+    scattered = {trajectory_label(d): long_windows(pd.read_csv(d / SCATTER))
+                 for d in dirs if (d / SCATTER).exists()}  # fmt: skip
+    if scattered:
+        spread = pd.DataFrame(scatter_rows(scattered))
+        spread.to_csv(args.out / "ageing_compare_scatter.csv", index=False,
+                      float_format="%.5g")  # fmt: skip
+        with pd.option_context("display.width", 200, "display.max_columns", 20):
+            print(spread.to_string(index=False))
     figure(tables, args.out)
     with pd.option_context("display.width", 200, "display.max_columns", 20):
         print(result.to_string(index=False))
