@@ -214,6 +214,62 @@ def bench_kernels(steps: int, repeats: int) -> dict:
     return {"steps": steps, "repeats": repeats, "variants": table}
 
 
+def bench_chute(lammps_bench: Path, steps: int, repeats: int) -> dict:
+    """LAMMPS's own bench/in.chute (32 000 grains read from its data.chute, 3D,
+    gran/hooke/history; ``lammps_bench`` is a LAMMPS source tree's bench/ directory,
+    which the wheel does not ship) against the heap's deck on its dense flowing state
+    (equal_mass, the default hooke_history kernel), interleaved, in Matom-step/s: how
+    close the heap's per-grain cost comes to LAMMPS's own granular benchmark. in.chute
+    runs a tenth of ``steps`` (it has 12 times the grains)."""
+    deck = (lammps_bench / "in.chute").read_text().splitlines()
+    data = lammps_bench / "data.chute"
+    if not data.exists():
+        raise SystemExit(f"{data}: missing (LAMMPS's bench/data.chute is needed)")
+    chute = [line.replace("data.chute", str(data.resolve())) for line in deck
+             if line.split() and not line.startswith("#") and line.split()[0] != "run"]  # fmt: skip
+    from lammps_heap.config import load_config
+
+    heap = restart_setup(load_config(None, [*STATE_SETTINGS, "material.mass_model=equal_mass",
+                                            "material.kernel=hooke_history"]),
+                         dense_state("equal_mass"))  # fmt: skip
+    variants = {
+        "LAMMPS bench/in.chute": (chute, steps // 10),
+        "heap (hooke_history)": (heap, steps),
+    }
+    WORK.mkdir(exist_ok=True)
+    runs: dict[str, list[dict]] = {name: [] for name in variants}
+    for r in range(repeats):
+        for name, (setup, n) in variants.items():
+            log = WORK / ("chute-" + re.sub(r"\W+", "_", name) + ".log")
+            res = time_lammps(setup, n, log, warmup=200 if n < steps else 1000)
+            runs[name].append(res)
+            print(
+                f"[{r + 1}/{repeats}] {name:28s} {res['matom_steps_per_s']:6.2f} Matom-step/s "
+                f"({res['steps_per_s']:.0f} steps/s, {res['atoms']} grains)",
+                flush=True,
+            )
+    table = {name: {"matom_steps_per_s_all": [x["matom_steps_per_s"] for x in results],
+                    "matom_steps_per_s_median": statistics.median(
+                        x["matom_steps_per_s"] for x in results),
+                    "steps_per_s_median": statistics.median(x["steps_per_s"] for x in results),
+                    "atoms": results[0]["atoms"],
+                    "breakdown_s_median": {k: statistics.median(x["breakdown_s"].get(k, 0.0)
+                                                                for x in results)
+                                           for k in SECTIONS}}
+             for name, results in runs.items()}  # fmt: skip
+    pairs = [h["matom_steps_per_s"] / c["matom_steps_per_s"]
+             for h, c in zip(runs["heap (hooke_history)"], runs["LAMMPS bench/in.chute"],
+                             strict=True)]  # fmt: skip
+    ratio = statistics.median(pairs)
+    print(
+        f"heap / in.chute per grain-step: {ratio:.2f} (pairs: "
+        + ", ".join(f"{x:.2f}" for x in pairs)
+        + ")"
+    )
+    return {"steps": steps, "repeats": repeats, "variants": table, "heap_over_chute": ratio,
+            "pairs": pairs}  # fmt: skip
+
+
 # ------------------------------------------------------------------ instructions
 def run_variant(name: str, steps: int) -> None:
     """Run one kernel variant (setup, 500 warm-up steps, ``steps``): the target that
@@ -813,6 +869,10 @@ def main(argv: list[str] | None = None) -> int:
     w = sub.add_parser("wrapper")
     w.add_argument("--steps", type=int, default=200000)
     sub.add_parser("analysis")
+    ch = sub.add_parser("chute")
+    ch.add_argument("lammps_bench", type=Path, help="a LAMMPS source tree's bench/")
+    ch.add_argument("--steps", type=int, default=20000)
+    ch.add_argument("--repeats", type=int, default=5)
     es = sub.add_parser("estimators")
     es.add_argument("run_dir", type=Path)
     es.add_argument("--repeats", type=int, default=3)
@@ -861,6 +921,8 @@ def main(argv: list[str] | None = None) -> int:
         save("wrapper", bench_wrapper(args.steps))
     elif args.what == "analysis":
         save("analysis", bench_analysis())
+    elif args.what == "chute":
+        save("chute", bench_chute(args.lammps_bench, args.steps, args.repeats))
     elif args.what == "estimators":
         save(f"estimators-{args.run_dir.name}", bench_estimators(args.run_dir, args.repeats))
     elif args.what == "coarse-grain":
