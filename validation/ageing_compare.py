@@ -9,12 +9,12 @@ a slow fluctuation; independent seeds can. For each trajectory and each epoch of
 the tilt (EPOCHS, in sqrt(d/g)): the windows' mean of lambda_below_h and h, the SD between
 windows, their mean stated error, and the drift from the early to the late epoch with its
 error (SD / sqrt(windows) of each epoch, combined). Then the same over the trajectories
-together: the mean drift, and its error from the spread between trajectories when there
-are several. Writes ageing_compare.csv and ageing_compare.png/.pdf (each trajectory's
-lambda_below_h and h against time, and their window-by-window mean); where the
-trajectories have their windows of several widths (validation/ageing.py --scatter),
-ageing_compare_scatter.csv: the SD between windows of each width, pooled, against their
-stated errors.
+together, and that drift again once lambda's dependence on the flow's own window-to-window
+fluctuations (flow rate, h_v) is fitted out. Writes ageing_compare.csv and
+ageing_compare.png/.pdf (each trajectory's lambda_below_h and h against time, and their
+window-by-window mean); where the trajectories have their windows of several widths
+(validation/ageing.py --scatter), ageing_compare_scatter.csv: the SD between windows of
+each width, pooled, against their stated errors.
 """
 
 from __future__ import annotations
@@ -91,6 +91,40 @@ def pooled_rows(rows: list[dict]) -> list[dict]:
     return out
 
 
+def flow_corrected_rows(tables: dict[str, pd.DataFrame], covariate: str) -> list[dict]:
+    """Is the late - early drift of lambda_below_h more than the flow's own? Over the
+    windows after the first (lambda's own transient), pooled over the trajectories, the
+    least-squares fit lambda = a_k + b (X - mean X) + c [late], a_k one offset per
+    trajectory, X the window's ``covariate`` (flow_rate or h_velocity): b, how much
+    lambda follows the flow's fluctuations, and c, the drift left once it has; their
+    standard errors from the residuals (windows taken as independent)."""
+    rows = []
+    parts = []
+    for k, (label, table) in enumerate(tables.items()):
+        got = table[(table["t"] > EPOCHS["first"][1]) & np.isfinite(table["lambda_below_h"])
+                    & np.isfinite(table[covariate])]  # fmt: skip
+        parts.append(got.assign(k=k, label=label))
+    data = pd.concat(parts, ignore_index=True)
+    n_traj = data["k"].nunique()
+    x = data[covariate].to_numpy() - data[covariate].mean()
+    late = (data["t"] > EPOCHS["late"][0]).to_numpy(float)
+    design = np.column_stack([*(data["k"].to_numpy() == k for k in range(n_traj)), x, late])
+    y = data["lambda_below_h"].to_numpy()
+    coef, *_ = np.linalg.lstsq(design.astype(float), y, rcond=None)
+    resid = y - design.astype(float) @ coef
+    dof = len(y) - design.shape[1]
+    if dof <= 0:
+        return rows
+    s2 = float(resid @ resid / dof)
+    cov = s2 * np.linalg.inv(design.T.astype(float) @ design.astype(float))
+    names = (f"slope on {covariate}", f"drift late - early, {covariate} fitted out")
+    for name, j in zip(names, (n_traj, n_traj + 1), strict=True):
+        rows.append({"trajectory": f"all {n_traj}", "quantity": "lambda_below_h", "epoch": name,
+                     "mean": float(coef[j]), "error": float(np.sqrt(cov[j, j])),
+                     "n_windows": len(y)})  # fmt: skip
+    return rows
+
+
 def scatter_rows(windows: dict[str, pd.DataFrame]) -> list[dict]:
     """The honest error of a window of each width, pooled over the trajectories (each
     one's ageing_scatter_windows.csv, validation/ageing.py --scatter): the SD of the
@@ -153,6 +187,8 @@ def main(argv: list[str] | None = None) -> int:
     tables = {trajectory_label(d): pd.read_csv(d / "ageing.csv") for d in dirs}
     rows = [row for label, table in tables.items() for row in epoch_rows(table, label)]
     rows += pooled_rows(rows)
+    for covariate in ("flow_rate", "h_velocity"):
+        rows += flow_corrected_rows(tables, covariate)
     result = pd.DataFrame(rows)
     args.out.mkdir(parents=True, exist_ok=True)
     result.to_csv(args.out / "ageing_compare.csv", index=False, float_format="%.5g")
