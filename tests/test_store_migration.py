@@ -49,3 +49,43 @@ def test_a_point_whose_configuration_differs_in_a_value_is_not_adopted(tmp_path)
     )
     assert sw.adopt_older_points(sweep, out) == {}
     assert old.exists() and not (out / sw.POINTS_DIR / point.key).exists()
+
+
+def test_an_older_point_is_adopted_by_a_sweep_that_keeps_the_older_protocol(tmp_path):
+    # A store written before the precision stop, the settle check and the drift rule
+    # existed: its config.toml lacks them, and its runs had none of them. A sweep file
+    # that asks for that protocol (all three at 0) finds its points; read at the defaults
+    # alone (0.05, 0.1, 1e-3) they would be other points, run anew.
+    older = ("target_rel_error", "settled_energy", "arrested_drift")
+    path = tmp_path / "s.toml"
+    path.write_text(SWEEP + "\n[base.steady]\ntarget_rel_error = 0.0\nsettled_energy = 0.0\n"
+                    "arrested_drift = 0.0\n")  # fmt: skip
+    sweep = sw.load_sweep(path)
+    out = tmp_path / "store"
+    point = sweep.points[0]
+    old = out / sw.POINTS_DIR / "0123456789ab"
+    old.mkdir(parents=True)
+    text = "\n".join("" if line.split(" =")[0] in older else line
+                     for line in to_toml(point.config).splitlines())  # fmt: skip
+    (old / rundir.CONFIG).write_text(text + "\n")
+    (old / rundir.SUMMARY).write_text(json.dumps({"status": "done", "message": "finished"}))
+    assert sw.adopt_older_points(sweep, out) == {old.name: point.key}
+    jobs, status = sw.plan_jobs(sweep, out, retry_failed=False)
+    assert status[point.key] == "done" and point.key not in [j.point.key for j in jobs]
+
+
+def test_an_older_point_is_not_adopted_where_the_sweep_asks_another_value(tmp_path):
+    # The same older config.toml, but the sweep asks for a 20 % precision stop: neither
+    # reading (default 5 %, legacy off) is that point.
+    path = tmp_path / "s.toml"
+    path.write_text(SWEEP + "\n[base.steady]\ntarget_rel_error = 0.2\n")
+    sweep = sw.load_sweep(path)
+    out = tmp_path / "store"
+    point = sweep.points[0]
+    old = out / sw.POINTS_DIR / "0123456789ab"
+    old.mkdir(parents=True)
+    text = "\n".join("" if line.startswith("target_rel_error") else line
+                     for line in to_toml(point.config).splitlines())  # fmt: skip
+    (old / rundir.CONFIG).write_text(text + "\n")
+    assert sw.adopt_older_points(sweep, out) == {}
+    assert old.exists()

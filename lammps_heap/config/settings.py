@@ -766,6 +766,16 @@ DERIVED_DEFAULTS = {
 }
 
 
+# Settings added after runs were made, with the value that gives the behaviour of the
+# versions before them (their default turns the new behaviour on): a config.toml written
+# before one of them existed ran at this value (:func:`load_older_config`).
+LEGACY_VALUES = {
+    ("steady", "target_rel_error"): 0.0,  # the precision stop: the whole window averaged
+    ("steady", "settled_energy"): 0.0,  # the settle check: none
+    ("steady", "arrested_drift"): 0.0,  # arrest by the mean drift: none (rms speed only)
+}
+
+
 def setting_docs(section: str) -> dict[str, str]:
     """The meaning of each setting of a section, from its dataclass's docstring (lines
     ``name: text`` or ``a, b: text``, continued by deeper-indented lines): the text the
@@ -908,6 +918,18 @@ def load_config(path: str | Path | None = None, overrides: Overrides = ()) -> Si
     """
     data = read_toml(path, "{path|CONFIG}") if path is not None else {}
     return config_from_dict(data, overrides)
+
+
+def load_older_config(path: str | Path) -> SimulationConfig:
+    """A config.toml as the version that wrote it ran it: each setting of LEGACY_VALUES
+    that the file lacks at its legacy value (a file written before the setting existed),
+    every other missing setting at its default, as :func:`load_config` reads it."""
+    data = read_toml(path, "{path|CONFIG}")
+    for (section, key), value in LEGACY_VALUES.items():
+        table = data.setdefault(section, {})
+        if isinstance(table, dict):
+            table.setdefault(key, value)
+    return config_from_dict(data)
 
 
 def read_toml(path: str | Path, what: str) -> dict[str, Any]:
