@@ -89,3 +89,22 @@ def test_an_older_point_is_not_adopted_where_the_sweep_asks_another_value(tmp_pa
     (old / rundir.CONFIG).write_text(text + "\n")
     assert sw.adopt_older_points(sweep, out) == {}
     assert old.exists()
+
+
+def test_each_missing_setting_is_read_at_its_default_or_its_legacy_value(tmp_path):
+    # The validation store's case: points older than all three, a sweep file that turns
+    # the precision stop off and leaves the settle check and the drift rule at their
+    # defaults. The older point is that point (stop at its legacy value, the other two at
+    # their defaults), as a point that lacks only newer settings is.
+    older = ("target_rel_error", "settled_energy", "arrested_drift")
+    path = tmp_path / "s.toml"
+    path.write_text(SWEEP + "\n[base.steady]\ntarget_rel_error = 0.0\n")
+    sweep = sw.load_sweep(path)
+    out = tmp_path / "store"
+    point = sweep.points[1]
+    old = out / sw.POINTS_DIR / "0123456789ab"
+    old.mkdir(parents=True)
+    text = "\n".join("" if line.split(" =")[0] in older else line
+                     for line in to_toml(point.config).splitlines())  # fmt: skip
+    (old / rundir.CONFIG).write_text(text + "\n")
+    assert sw.adopt_older_points(sweep, out) == {old.name: point.key}

@@ -39,7 +39,7 @@ from lammps_heap.config.settings import (
     config_from_dict,
     known_settings,
     load_config,
-    load_older_config,
+    older_readings,
     read_toml,
     to_toml,
 )
@@ -69,7 +69,7 @@ __all__ = [
     "flatten",
     "known_settings",
     "load_config",
-    "load_older_config",
+    "older_readings",
     "override_pairs",
     "parse_override",
     "read_toml",

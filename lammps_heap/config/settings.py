@@ -14,6 +14,7 @@ key, the value and the rule.
 
 from __future__ import annotations
 
+import itertools
 import math
 import tomllib
 import types
@@ -768,7 +769,7 @@ DERIVED_DEFAULTS = {
 
 # Settings added after runs were made, with the value that gives the behaviour of the
 # versions before them (their default turns the new behaviour on): a config.toml written
-# before one of them existed ran at this value (:func:`load_older_config`).
+# before one of them existed ran at this value (:func:`older_readings`).
 LEGACY_VALUES = {
     ("steady", "target_rel_error"): 0.0,  # the precision stop: the whole window averaged
     ("steady", "settled_energy"): 0.0,  # the settle check: none
@@ -920,16 +921,26 @@ def load_config(path: str | Path | None = None, overrides: Overrides = ()) -> Si
     return config_from_dict(data, overrides)
 
 
-def load_older_config(path: str | Path) -> SimulationConfig:
-    """A config.toml as the version that wrote it ran it: each setting of LEGACY_VALUES
-    that the file lacks at its legacy value (a file written before the setting existed),
-    every other missing setting at its default, as :func:`load_config` reads it."""
+def older_readings(path: str | Path) -> list[SimulationConfig]:
+    """A config.toml as the version that wrote it may have run it: each setting of
+    LEGACY_VALUES that the file lacks (a file written before the setting existed) at its
+    default or at its legacy value, every combination of them (at most 8); the first is
+    :func:`load_config`'s reading, every missing setting at its default."""
     data = read_toml(path, "{path|CONFIG}")
-    for (section, key), value in LEGACY_VALUES.items():
-        table = data.setdefault(section, {})
-        if isinstance(table, dict):
-            table.setdefault(key, value)
-    return config_from_dict(data)
+    missing = [
+        (section, key, value)
+        for (section, key), value in LEGACY_VALUES.items()
+        if isinstance(data.get(section, {}), dict) and key not in data.get(section, {})
+    ]
+    readings = []
+    for chosen in itertools.product((False, True), repeat=len(missing)):
+        variant = {name: dict(table) if isinstance(table, dict) else table
+                   for name, table in data.items()}  # fmt: skip
+        for use_legacy, (section, key, value) in zip(chosen, missing, strict=True):
+            if use_legacy:
+                variant.setdefault(section, {})[key] = value
+        readings.append(config_from_dict(variant))
+    return readings
 
 
 def read_toml(path: str | Path, what: str) -> dict[str, Any]:

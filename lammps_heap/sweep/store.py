@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from lammps_heap import rundir
-from lammps_heap.config import SimulationConfig, load_config, load_older_config, to_toml
+from lammps_heap.config import SimulationConfig, older_readings, to_toml
 from lammps_heap.errors import ConfigError, LammpsHeapError, RunInProgress, spell
 from lammps_heap.sweep.grid import Sweep, SweepPoint
 
@@ -51,13 +51,14 @@ def adopt_older_points(sweep: Sweep, out: Path) -> dict[str, str]:
     A point's directory is named by the hash of its whole resolved configuration, so a
     setting added to the package renames every point. A directory of the store whose
     config.toml, read by this version, is exactly a point's configuration is that point:
-    it is renamed to the point's hash (unless a live process holds it). Read twice: with
-    the settings it lacks at their defaults, and as the version that wrote it ran it
-    (:func:`~lammps_heap.config.load_older_config`: the settings that turn a new
-    behaviour on, such as the precision stop, at the value that leaves it off), so that a
-    sweep file that asks for the older behaviour finds its older points. A configuration
-    that differs in any other value (a changed default included) is not adopted: that
-    point runs anew. Returns {old name: new name}.
+    it is renamed to the point's hash (unless a live process holds it). The settings it
+    lacks are read at their defaults, and those that turn a new behaviour on (the
+    precision stop, the settle check, the drift rule) also at the value that leaves it
+    off, as the version that wrote it ran it, in every combination
+    (:func:`~lammps_heap.config.older_readings`), so that a sweep file that asks for the
+    older behaviour finds its older points. A configuration that differs in any other
+    value (a changed default included) is not adopted: that point runs anew. Returns {old
+    name: new name}.
     """
     points = Path(out) / POINTS_DIR
     if not points.is_dir():
@@ -71,7 +72,7 @@ def adopt_older_points(sweep: Sweep, out: Path) -> dict[str, str]:
         if path.name in keys or not (path / rundir.CONFIG).exists():
             continue
         try:
-            readings = (load_config(path / rundir.CONFIG), load_older_config(path / rundir.CONFIG))
+            readings = older_readings(path / rundir.CONFIG)
         except LammpsHeapError:
             continue
         key = next((wanted[k] for k in map(_config_key, readings) if k in wanted), None)
