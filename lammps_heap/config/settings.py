@@ -51,10 +51,13 @@ SETTLED_ENERGY = 0.1
 # within the shortest window, MIN_AVERAGE_STEPS (measured on the replicas: h 2.5-4.4 %,
 # lambda_below_h 2.9-4.4 %).
 TARGET_REL_ERROR = 0.05
-# The shortest averaging window with the target on: 10 blocks of 5e4 steps (5 jackknife
-# groups of 2 blocks), 35 sqrt(d/g) at the default time step, the window of the reduced
-# validation reruns.
-MIN_AVERAGE_STEPS = 500_000
+# The shortest averaging window with the target on: 20 blocks of 5e4 steps, 70 sqrt(d/g)
+# at the default time step. On the two ageing trajectories of the paper's pile the
+# paper's reading scatters between windows of 5e5 steps by 0.52 d (twice its stated
+# error), of 1e6 by 0.39 and of 1.5e6 (the committed window) by 0.38: 1e6 is the shortest
+# window at the committed window's honest precision (validation/REPORT.md, "The second
+# trajectory"). It was 5e5 (the reduced validation reruns' window) until 2026-12-17.
+MIN_AVERAGE_STEPS = 1_000_000
 # The lambda readings the target can watch (analysis.results.READINGS, not displacements).
 TARGET_READINGS = ("lambda_below_h", "lambda_top", "lambda")
 # Neighbour skin, in d: a fifth of the mean diameter is the usual choice for granular
@@ -444,8 +447,9 @@ class SteadySettings:
     target_reading: the lambda reading the target watches (lambda_below_h, the paper's;
         lambda_top; lambda, the longest run); a sweep sets it from its [analysis] reading.
     min_average_steps: the shortest averaging window when target_rel_error is on (a
-        multiple of block_steps, at most average_steps); 0: min(500 000,
-        protocol.average_steps).
+        multiple of block_steps, at most average_steps); 0: min(1 000 000,
+        protocol.average_steps), the shortest window whose paper's reading scatters no
+        more than the committed 1.5e6-step window's on the ageing trajectories.
     creep_watch_steps: in ``detect`` mode, steps (a multiple of block_steps; 0: off) of the
         windows over which the creep is watched: once the monitored series are steady,
         the flow is steady only when target_reading over the two latest whole windows of
@@ -774,6 +778,9 @@ LEGACY_VALUES = {
     ("steady", "target_rel_error"): 0.0,  # the precision stop: the whole window averaged
     ("steady", "settled_energy"): 0.0,  # the settle check: none
     ("steady", "arrested_drift"): 0.0,  # arrest by the mean drift: none (rms speed only)
+    # the shortest window the first versions with the precision stop resolved (it does
+    # nothing with the stop off, as every older run had it)
+    ("steady", "min_average_steps"): 500_000,
 }
 
 
