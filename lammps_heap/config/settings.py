@@ -455,11 +455,10 @@ class SteadySettings:
         the flow is steady only when target_reading over the two latest whole windows of
         this length after the tilt agrees within creep_max_z combined stated errors, and
         the averaging window then starts where that check passed (the windows that
-        decided are not averaged: no selection bias). Off by default: the series settle
-        in 5e5 steps, lambda_below_h only after about 3e6 on the ageing run, and there
-        its windows of 5e5 steps scatter 2-3 times their stated errors
-        (validation/REPORT.md, "Time: does lambda still drift?";
-        validation/results/ageing/creep_watch.csv).
+        decided are not averaged: no selection bias). Off by default: on the two ageing
+        trajectories it helps one and hurts the other, the first 5e6 steps after the
+        tilt being a response both piles share (validation/REPORT.md, "The second
+        trajectory"; validation/results/ageing*/creep_watch.csv).
     creep_max_z: the largest abs(z), z = (lambda_2 - lambda_1) / sqrt(e_1^2 + e_2^2), of two
         successive creep windows that counts as settled.
     """
