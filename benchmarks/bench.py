@@ -155,19 +155,38 @@ def time_lammps(setup: list[str], steps: int, log: Path, warmup: int = 1000) -> 
     }
 
 
-def kernel_variants() -> dict[str, list[str]]:
-    """Variant name -> its setup commands."""
+def heap_setup(model: str, kernel: str) -> list[str]:
+    """The heap's deck with this mass model and kernel, put onto its dense flowing state."""
     from lammps_heap.config import load_config
 
+    config = load_config(
+        None, [*STATE_SETTINGS, f"material.mass_model={model}", f"material.kernel={kernel}"]
+    )
+    return restart_setup(config, dense_state(model))
+
+
+def medians(results: list[dict]) -> dict:
+    """A variant's repeats (time_lammps results): every steps/s and Matom-step/s, their
+    medians and the median timing breakdown."""
+    return {
+        "steps_per_s_all": [x["steps_per_s"] for x in results],
+        "steps_per_s_median": statistics.median(x["steps_per_s"] for x in results),
+        "matom_steps_per_s_all": [x["matom_steps_per_s"] for x in results],
+        "matom_steps_per_s_median": statistics.median(x["matom_steps_per_s"] for x in results),
+        "breakdown_s_median": {
+            k: statistics.median(x["breakdown_s"].get(k, 0.0) for x in results) for k in SECTIONS
+        },
+        "atoms": results[0]["atoms"],
+    }
+
+
+def kernel_variants() -> dict[str, list[str]]:
+    """Variant name -> its setup commands."""
     variants = {}
     for model, kernels in (("equal_mass", ("granular", "hooke_history")),
                            ("constant_density", ("granular",))):  # fmt: skip
-        restart = dense_state(model)
         for kernel in kernels:
-            config = load_config(
-                None, [*STATE_SETTINGS, f"material.mass_model={model}", f"material.kernel={kernel}"]
-            )
-            variants[f"{model}/{kernel}"] = restart_setup(config, restart)
+            variants[f"{model}/{kernel}"] = heap_setup(model, kernel)
     chute = (HERE / "chute.lmp").read_text().splitlines()
     variants["chute reference (3D, gran/hooke/history)"] = [
         line for line in chute if line.strip() and not line.lstrip().startswith("#")
@@ -191,21 +210,10 @@ def bench_kernels(steps: int, repeats: int) -> dict:
             print(f"[{r + 1}/{repeats}] {name:45s} {res['steps_per_s']:8.0f} steps/s  "
                   + "  ".join(f"{k} {v:.2f}" for k, v in res["breakdown_s"].items()),
                   flush=True)  # fmt: skip
-    base = statistics.median(x["steps_per_s"] for x in runs["equal_mass/granular"])
-    table = {}
-    for name, results in runs.items():
-        sps = statistics.median(x["steps_per_s"] for x in results)
-        table[name] = {
-            "steps_per_s_median": sps,
-            "steps_per_s_all": [x["steps_per_s"] for x in results],
-            "ratio_to_equal_mass_granular": sps / base,
-            "matom_steps_per_s_median": statistics.median(x["matom_steps_per_s"] for x in results),
-            "breakdown_s_median": {
-                k: statistics.median(x["breakdown_s"].get(k, 0.0) for x in results)
-                for k in SECTIONS
-            },
-            "atoms": results[0]["atoms"],
-        }
+    table = {name: medians(results) for name, results in runs.items()}
+    base = table["equal_mass/granular"]["steps_per_s_median"]
+    for row in table.values():
+        row["ratio_to_equal_mass_granular"] = row["steps_per_s_median"] / base
     print(f"\nratios to equal_mass/granular (median of {repeats}, {steps} steps each):")
     for name, row in table.items():
         print(f"  {name:45s} {row['ratio_to_equal_mass_granular']:5.2f}x  "
@@ -227,36 +235,24 @@ def bench_chute(lammps_bench: Path, steps: int, repeats: int) -> dict:
         raise SystemExit(f"{data}: missing (LAMMPS's bench/data.chute is needed)")
     chute = [line.replace("data.chute", str(data.resolve())) for line in deck
              if line.split() and not line.startswith("#") and line.split()[0] != "run"]  # fmt: skip
-    from lammps_heap.config import load_config
-
-    heap = restart_setup(load_config(None, [*STATE_SETTINGS, "material.mass_model=equal_mass",
-                                            "material.kernel=hooke_history"]),
-                         dense_state("equal_mass"))  # fmt: skip
+    # (setup, steps timed, warm-up steps)
     variants = {
-        "LAMMPS bench/in.chute": (chute, steps // 10),
-        "heap (hooke_history)": (heap, steps),
+        "LAMMPS bench/in.chute": (chute, steps // 10, 200),
+        "heap (hooke_history)": (heap_setup("equal_mass", "hooke_history"), steps, 1000),
     }
     WORK.mkdir(exist_ok=True)
     runs: dict[str, list[dict]] = {name: [] for name in variants}
     for r in range(repeats):
-        for name, (setup, n) in variants.items():
+        for name, (setup, n, warmup) in variants.items():
             log = WORK / ("chute-" + re.sub(r"\W+", "_", name) + ".log")
-            res = time_lammps(setup, n, log, warmup=200 if n < steps else 1000)
+            res = time_lammps(setup, n, log, warmup=warmup)
             runs[name].append(res)
             print(
                 f"[{r + 1}/{repeats}] {name:28s} {res['matom_steps_per_s']:6.2f} Matom-step/s "
                 f"({res['steps_per_s']:.0f} steps/s, {res['atoms']} grains)",
                 flush=True,
             )
-    table = {name: {"matom_steps_per_s_all": [x["matom_steps_per_s"] for x in results],
-                    "matom_steps_per_s_median": statistics.median(
-                        x["matom_steps_per_s"] for x in results),
-                    "steps_per_s_median": statistics.median(x["steps_per_s"] for x in results),
-                    "atoms": results[0]["atoms"],
-                    "breakdown_s_median": {k: statistics.median(x["breakdown_s"].get(k, 0.0)
-                                                                for x in results)
-                                           for k in SECTIONS}}
-             for name, results in runs.items()}  # fmt: skip
+    table = {name: medians(results) for name, results in runs.items()}
     pairs = [h["matom_steps_per_s"] / c["matom_steps_per_s"]
              for h, c in zip(runs["heap (hooke_history)"], runs["LAMMPS bench/in.chute"],
                              strict=True)]  # fmt: skip

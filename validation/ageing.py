@@ -18,8 +18,8 @@ against the committed protocol's and its distance from the late value
 (ageing_protocols.csv): what a shorter protocol would have reported. --scatter: the
 trajectory after lambda's own transient cut into non-overlapping windows of 5e5 to 2.5e6
 steps, the SD between the windows of each width against their stated errors
-(ageing_scatter.csv): the honest error of a window of that length. --only-extras: only
---protocols and --scatter.
+(ageing_scatter.csv; the windows of ageing.csv are not analysed again): the honest error
+of a window of that length. --only-extras: only --protocols and --scatter.
 """
 
 from __future__ import annotations
@@ -166,17 +166,22 @@ SCATTER_FROM = 500_000
 
 
 def scatter(run_dir: Path, widths: tuple[int, ...] = SCATTER_WIDTHS,
-            start: int = SCATTER_FROM) -> tuple[pd.DataFrame, pd.DataFrame]:  # fmt: skip
+            start: int = SCATTER_FROM, known: pd.DataFrame | None = None,
+            ) -> tuple[pd.DataFrame, pd.DataFrame]:  # fmt: skip
     """The honest error of a window of each width: the trajectory from tilt + ``start`` cut
-    into non-overlapping windows of that width, each analysed as an averaging window. Per
-    width and quantity: how many windows, their mean, the SD between them and their mean
-    stated error, and the ratio of the two (1 where the stated errors are honest; above 1
-    where something slower than the windows, a fluctuation or a drift, moves them).
-    Returns (the summary, every window's row)."""
+    into non-overlapping windows of that width, each analysed as an averaging window (or
+    taken from ``known``, rows of windows already measured: ageing.csv, to its 6 digits).
+    Per width and quantity: how many windows, their mean, the SD between them and their
+    mean stated error, and the ratio of the two (1 where the stated errors are honest;
+    above 1 where something slower than the windows, a fluctuation or a drift, moves
+    them). Returns (the summary, every window's row)."""
+    done = {} if known is None else {(int(r["first_step"]), int(r["last_step"])): r.to_dict()
+                                     for _, r in known.iterrows()}  # fmt: skip
     rows, summary = [], []
     with Trajectory(run_dir) as run:
         for width in widths:
-            got = pd.DataFrame([{"width": width, **run.measure(lo, lo + width)}
+            got = pd.DataFrame([{"width": width, **(done.get((lo, lo + width))
+                                                    or run.measure(lo, lo + width))}
                                 for lo in range(run.tilt + start, run.last - width + 1,
                                                 width)])  # fmt: skip
             rows.append(got)
@@ -279,7 +284,10 @@ def main(argv: list[str] | None = None) -> int:
             print(table[["t", "h", "h_velocity", "flow_rate", *READINGS]].to_string(index=False))
             print(forms.to_string(index=False))
     if args.scatter:
-        summary, every = scatter(run_dir)
+        known = table if not args.only_extras else None
+        if known is None and (args.out / "ageing.csv").exists():
+            known = pd.read_csv(args.out / "ageing.csv")
+        summary, every = scatter(run_dir, known=known)
         summary.to_csv(args.out / "ageing_scatter.csv", index=False, float_format="%.5g")
         every.to_csv(args.out / "ageing_scatter_windows.csv", index=False, float_format="%.6g")
         with pd.option_context("display.width", 200, "display.max_columns", 20):

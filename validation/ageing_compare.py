@@ -98,31 +98,28 @@ def flow_corrected_rows(tables: dict[str, pd.DataFrame], covariate: str) -> list
     trajectory, X the window's ``covariate`` (flow_rate or h_velocity): b, how much
     lambda follows the flow's fluctuations, and c, the drift left once it has; their
     standard errors from the residuals (windows taken as independent)."""
-    rows = []
     parts = []
-    for k, (label, table) in enumerate(tables.items()):
+    for k, table in enumerate(tables.values()):
         got = table[(table["t"] > EPOCHS["first"][1]) & np.isfinite(table["lambda_below_h"])
                     & np.isfinite(table[covariate])]  # fmt: skip
-        parts.append(got.assign(k=k, label=label))
+        parts.append(got.assign(k=k))
     data = pd.concat(parts, ignore_index=True)
-    n_traj = data["k"].nunique()
+    n_traj = len(tables)
     x = data[covariate].to_numpy() - data[covariate].mean()
     late = (data["t"] > EPOCHS["late"][0]).to_numpy(float)
-    design = np.column_stack([*(data["k"].to_numpy() == k for k in range(n_traj)), x, late])
+    offsets = [(data["k"] == k).to_numpy(float) for k in range(n_traj)]
+    design = np.column_stack([*offsets, x, late])
     y = data["lambda_below_h"].to_numpy()
-    coef, *_ = np.linalg.lstsq(design.astype(float), y, rcond=None)
-    resid = y - design.astype(float) @ coef
     dof = len(y) - design.shape[1]
     if dof <= 0:
-        return rows
-    s2 = float(resid @ resid / dof)
-    cov = s2 * np.linalg.inv(design.T.astype(float) @ design.astype(float))
+        return []
+    coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+    resid = y - design @ coef
+    cov = float(resid @ resid / dof) * np.linalg.inv(design.T @ design)
     names = (f"slope on {covariate}", f"drift late - early, {covariate} fitted out")
-    for name, j in zip(names, (n_traj, n_traj + 1), strict=True):
-        rows.append({"trajectory": f"all {n_traj}", "quantity": "lambda_below_h", "epoch": name,
-                     "mean": float(coef[j]), "error": float(np.sqrt(cov[j, j])),
-                     "n_windows": len(y)})  # fmt: skip
-    return rows
+    return [{"trajectory": f"all {n_traj}", "quantity": "lambda_below_h", "epoch": name,
+             "mean": float(coef[j]), "error": float(np.sqrt(cov[j, j])), "n_windows": len(y)}
+            for name, j in zip(names, (n_traj, n_traj + 1), strict=True)]  # fmt: skip
 
 
 def scatter_rows(windows: dict[str, pd.DataFrame]) -> list[dict]:

@@ -72,10 +72,10 @@ def statistical_inefficiencies(samples: np.ndarray) -> np.ndarray:
     for t in range(1, n - 1):
         if not live.any():
             break
-        lag = delta[:, : n - t] * delta[:, t:]
-        c = np.sum(lag + lag, axis=1) / (2.0 * float(n - t) * sigma2)
+        # pymbar sums A[:-t] B[t:] + B[:-t] A[t:]: twice the one product here, exactly
+        c = 2.0 * np.sum(delta[:, : n - t] * delta[:, t:], axis=1) / (2.0 * float(n - t) * sigma2)
         live &= ~((c <= 0.0) & (t > MINTIME))
-        acc = np.where(live, acc + 2.0 * c * (1.0 - float(t) / float(n)) * 1.0, acc)
+        acc = np.where(live, acc + 2.0 * c * (1.0 - float(t) / float(n)), acc)
     g[good] = np.maximum(1.0, acc)
     return g
 

@@ -930,22 +930,26 @@ def load_config(path: str | Path | None = None, overrides: Overrides = ()) -> Si
 def older_readings(path: str | Path) -> list[SimulationConfig]:
     """A config.toml as the version that wrote it may have run it: each setting of
     LEGACY_VALUES that the file lacks (a file written before the setting existed) at its
-    default or at its legacy value, every combination of them (at most 8); the first is
-    :func:`load_config`'s reading, every missing setting at its default."""
+    default or at its legacy value, every valid combination of them (at most 16); the
+    first is :func:`load_config`'s reading, every missing setting at its default (its
+    ConfigError is the file's). A combination its rules refuse (the legacy shortest window
+    above a short average_steps) is left out: the default reading is then the older one."""
     data = read_toml(path, "{path|CONFIG}")
     missing = [
         (section, key, value)
         for (section, key), value in LEGACY_VALUES.items()
         if isinstance(data.get(section, {}), dict) and key not in data.get(section, {})
     ]
-    readings = []
+    readings = [config_from_dict(data)]
     for chosen in itertools.product((False, True), repeat=len(missing)):
-        variant = {name: dict(table) if isinstance(table, dict) else table
-                   for name, table in data.items()}  # fmt: skip
-        for use_legacy, (section, key, value) in zip(chosen, missing, strict=True):
-            if use_legacy:
-                variant.setdefault(section, {})[key] = value
-        readings.append(config_from_dict(variant))
+        pairs = zip(chosen, missing, strict=True)
+        legacy = {f"{section}.{key}": value for use, (section, key, value) in pairs if use}
+        if not legacy:
+            continue  # the default reading, first
+        try:
+            readings.append(config_from_dict(data, legacy))
+        except ConfigError:
+            continue
     return readings
 
 
